@@ -57,30 +57,15 @@ def _summary(wall: np.ndarray) -> dict[str, float]:
     }
 
 
-def bench_solve(
-    n: int = 6000,
-    *,
-    n_theta: int = 4,
-    seed: int = 0,
-    x0_scale: float = 1.0,
-    plant: LinearPlant | None = None,
-    mpc_kwargs: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Per-solve wall time (perf_counter around ``MPC.solve``) and OSQP's own solve_time.
-
-    About ``n`` solves per formulation: episodes of STEPS ticks from random x0 in
-    ``x0_scale`` * X0, thetas cycled over episodes; ``mpc_kwargs`` go to both MPCs. Garbage
-    collection is off while timing.
-    Returns figures in microseconds per formulation plus ``ratio_median`` (sparse / condensed).
-    """
-    plant = plant or plant_by_name()
-    thetas, x0s = _episodes(plant, n, n_theta, seed, x0_scale)
-    kw = mpc_kwargs or {}
+def _solve_pass(
+    plant: LinearPlant, thetas: list[Theta], x0s: np.ndarray, kw: dict[str, Any]
+) -> dict[str, tuple[np.ndarray, ...]]:
+    """One pass over every episode with fresh MPCs: per formulation, per-solve wall time, OSQP
+    time, iterations, and whether the condensed plan touches a bound."""
     mpcs = {f: [MPC(plant, th, formulation=f, **kw) for th in thetas] for f in FORMULATIONS}
-    wall: dict[str, list[float]] = {f: [] for f in FORMULATIONS}
-    osqp_t: dict[str, list[float]] = {f: [] for f in FORMULATIONS}
-    iters: dict[str, list[int]] = {f: [] for f in FORMULATIONS}
-    saturated = 0
+    size = len(x0s) * STEPS
+    out = {f: (np.empty(size), np.empty(size), np.empty(size, np.int64)) for f in FORMULATIONS}
+    saturated = np.zeros(size, dtype=bool)
     clock = time.perf_counter
     gc_was_enabled = gc.isenabled()
     gc.disable()
@@ -90,32 +75,67 @@ def bench_solve(
                 mpc = mpcs[f][e % len(thetas)]
                 mpc.reset()
                 x = x0.copy()
-                w, o, it = wall[f], osqp_t[f], iters[f]
-                for _ in range(STEPS):
+                wall, osqp_t, iters = out[f]
+                for k in range(e * STEPS, (e + 1) * STEPS):
                     t0 = clock()
                     sol = mpc.solve(x)
-                    w.append(clock() - t0)
-                    o.append(sol.solve_time)
-                    it.append(sol.iterations)
-                    if f == "condensed" and np.any(np.abs(sol.u_seq) >= plant.u_max - 1e-6):
-                        saturated += 1
+                    wall[k] = clock() - t0
+                    osqp_t[k] = sol.solve_time
+                    iters[k] = sol.iterations
+                    if f == "condensed":
+                        saturated[k] = np.any(np.abs(sol.u_seq) >= plant.u_max - 1e-6)
                     x = plant.step(x, sol.u)
     finally:
         if gc_was_enabled:
             gc.enable()
-    out: dict[str, Any] = {"solves_per_formulation": len(wall["condensed"])}
+    return {**out, "saturated": (saturated,)}
+
+
+def bench_solve(
+    n: int = 6000,
+    *,
+    n_theta: int = 4,
+    seed: int = 0,
+    x0_scale: float = 1.0,
+    repeats: int = 3,
+    plant: LinearPlant | None = None,
+    mpc_kwargs: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Per-solve wall time (perf_counter around ``MPC.solve``) and OSQP's own solve_time.
+
+    About ``n`` solves per formulation: episodes of STEPS ticks from random x0 in
+    ``x0_scale`` * X0, thetas cycled over episodes; ``mpc_kwargs`` go to both MPCs. Garbage
+    collection is off while timing.
+
+    The whole sequence runs ``repeats`` times, each with fresh MPCs. Solves are deterministic
+    (checked: the iteration counts of every pass are equal), so solve k does the same work in
+    every pass, and the minimum over passes is its cost without the stalls of this shared VM
+    (a stall of tens of ms hits a few random solves of one pass, never the same solve in all).
+    Figures are of that per-solve minimum; ``max_single_us`` is the largest single wall time.
+    Returns figures in microseconds per formulation plus ``ratio_median`` (sparse / condensed).
+    """
+    plant = plant or plant_by_name()
+    thetas, x0s = _episodes(plant, n, n_theta, seed, x0_scale)
+    passes = [_solve_pass(plant, thetas, x0s, mpc_kwargs or {}) for _ in range(repeats)]
+    out: dict[str, Any] = {"solves_per_formulation": len(x0s) * STEPS, "repeats": repeats}
     for f in FORMULATIONS:
+        wall = np.stack([p[f][0] for p in passes])
+        osqp_t = np.stack([p[f][1] for p in passes]).min(axis=0)
+        iters = passes[0][f][2]
+        if any(not np.array_equal(p[f][2], iters) for p in passes[1:]):
+            raise RuntimeError(f"{f}: iteration counts differ between passes; not deterministic")
         out[f] = {
-            **_summary(np.asarray(wall[f])),
-            "osqp_median_us": float(1e6 * np.median(osqp_t[f])),
-            "osqp_p99_us": float(1e6 * np.percentile(osqp_t[f], 99)),
-            "osqp_max_us": float(1e6 * np.max(osqp_t[f])),
-            "iterations_median": float(np.median(iters[f])),
-            "iterations_mean": float(np.mean(iters[f])),
-            "iterations_max": int(np.max(iters[f])),
+            **_summary(wall.min(axis=0)),
+            "max_single_us": float(1e6 * wall.max()),
+            "osqp_median_us": float(1e6 * np.median(osqp_t)),
+            "osqp_p99_us": float(1e6 * np.percentile(osqp_t, 99)),
+            "osqp_max_us": float(1e6 * np.max(osqp_t)),
+            "iterations_median": float(np.median(iters)),
+            "iterations_mean": float(np.mean(iters)),
+            "iterations_max": int(np.max(iters)),
         }
     out["ratio_median"] = out["sparse"]["median_us"] / out["condensed"]["median_us"]
-    out["condensed_plan_saturated_fraction"] = saturated / len(wall["condensed"])
+    out["condensed_plan_saturated_fraction"] = float(passes[0]["saturated"][0].mean())
     out["x0_scale"] = x0_scale
     return out
 
@@ -151,14 +171,15 @@ def bench_closed_loop(
 
 def _print_solve(title: str, r: dict[str, Any]) -> None:
     print(
-        f"{title}  ({r['solves_per_formulation']} solves each, x0 in {r['x0_scale']:g} * X0, "
+        f"{title}  ({r['solves_per_formulation']} solves each, min of {r['repeats']} passes per"
+        f" solve, x0 in {r['x0_scale']:g} * X0, "
         f"condensed plan saturated in {100 * r['condensed_plan_saturated_fraction']:.1f}% ticks)"
     )
     for f in FORMULATIONS:
         s = r[f]
         print(
             f"  {f:9s} median {s['median_us']:7.1f} us  p99 {s['p99_us']:7.1f}"
-            f"  max {s['max_us']:8.1f}"
+            f"  max {s['max_us']:8.1f} (single pass {s['max_single_us']:.0f})"
             f"  mean {s['mean_us']:6.1f} | OSQP median {s['osqp_median_us']:6.1f} p99"
             f" {s['osqp_p99_us']:7.1f} max {s['osqp_max_us']:7.1f}"
             f" | iters median {s['iterations_median']:.0f}"

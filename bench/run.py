@@ -50,8 +50,9 @@ def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
             s["max_us"],
             base,
             target=("<=", 2000),
-            note=f"wall clock on a shared machine; solver's own time max {c['osqp_max_us']:.0f} "
-            f"us (sparse {s['osqp_max_us']:.0f} us)",
+            note=f"per solve, min over {r['repeats']} identical passes (single-pass max "
+            f"{c['max_single_us']:.0f} us: stalls of this shared VM); OSQP's own time max "
+            f"{c['osqp_max_us']:.0f} us",
         ),
         Figure(
             "MPC ADMM iterations mean",

@@ -21,8 +21,8 @@ exactly (free inputs inside the box, multipliers of the bounded ones of the righ
 result is the QP solution to round-off, not an ADMM approximation. OSQP solves every tick
 (warm started from the previous plan shifted by one stage, in chunks of PROBE_ITER iterations);
 after each chunk the step is tried from OSQP's iterate, and OSQP goes on only if it does not
-certify. Learned thetas with R ~ 1e-9 make H ill-conditioned (ADMM then needs
-hundreds of iterations and still misses the solution by ~1e-3); the active-set step is immune.
+certify. Learned thetas with R ~ 1e-9 make H ill-conditioned (ADMM then needs hundreds of
+iterations and still misses the solution by ~1e-3); the active-set step is immune.
 """
 
 from __future__ import annotations
@@ -49,15 +49,18 @@ MAX_REGIONS = 1024
 """Active sets whose affine solution is cached per theta (then the cache starts afresh)."""
 PROBE_ITER = 25
 """With the active-set step, OSQP runs in chunks of at most this many iterations (``max_iter`` in
-total); after each chunk the active-set step starts from OSQP's iterate, and OSQP goes on (warm)
-only when that does not certify. Cold starts on ill-conditioned learned thetas otherwise take
-hundreds of iterations."""
+total, equal to ``adaptive_rho_interval`` so that rho can adapt in every chunk); after each chunk
+the active-set step starts from OSQP's iterate, and OSQP goes on (warm) only when that does not
+certify. Cold starts on ill-conditioned learned thetas otherwise take hundreds of iterations.
+A tick's first chunk checks termination after every iteration: warm started from the shifted
+plan, OSQP typically meets eps after one. Later chunks check at their end only, since a check
+costs about as much as an iteration."""
 
 OSQP_SETTINGS: dict[str, Any] = {
     # Deterministic rho adaptation: every 25 iterations, not after a fraction of the setup *time*
     # (OSQP's default adaptive_rho_interval = 0 makes the iterates depend on timing).
     "adaptive_rho": True,
-    "adaptive_rho_interval": 25,
+    "adaptive_rho_interval": PROBE_ITER,
     "check_termination": 5,
     "check_dualgap": False,
     "scaling": 10,
@@ -240,9 +243,11 @@ class MPC:
         self._prev_useq: np.ndarray | None = None
         self.active_set_step = bool(active_set) and self._condensed and not self._has_state_rows
         self._max_iter = int(self._settings["max_iter"])
-        self._probe = min(PROBE_ITER, self._max_iter) if self.active_set_step else self._max_iter
-        if self._probe < self._max_iter:
-            self._solver.update_settings(max_iter=self._probe)
+        self._first_chunk = self._max_iter
+        if self.active_set_step:
+            self._first_chunk = min(PROBE_ITER, self._max_iter)
+            self._set_chunk(self._first_chunk, 1)
+        self._chunked = False
 
     # ------------------------------------------------------------------ setup
     def _bind_solver(self) -> None:
@@ -257,6 +262,12 @@ class MPC:
         if all(hasattr(core, a) for a in ("update_data_vec", "warm_start", "solve", "info")):
             self._update_vec = core.update_data_vec
             self._warm_start = core.warm_start
+            settings = self._solver.settings
+
+            def set_chunk(max_iter: int, check_termination: int) -> None:
+                settings.max_iter = max_iter
+                settings.check_termination = check_termination
+                core.update_settings(settings)
 
             def run() -> tuple[Any, np.ndarray, np.ndarray]:
                 core.solve()
@@ -276,9 +287,13 @@ class MPC:
                 result = public.solve(raise_error=False)
                 return result.info, result.x, result.y
 
+            def set_chunk(max_iter: int, check_termination: int) -> None:
+                public.update_settings(max_iter=max_iter, check_termination=check_termination)
+
             self._update_vec = update_vec
             self._warm_start = warm_start
         self._run = run
+        self._set_chunk = set_chunk
 
     def _setup_condensed(self, nbx: int) -> None:
         N, nx, nu = self.horizon, self.nx, self.nu
@@ -299,8 +314,10 @@ class MPC:
         self._state_buf = np.zeros(rows.size)
         self._has_state_rows = rows.size > 0
         self._Pd = np.zeros((n, n))  # OSQP's P = 2H, dense and exactly symmetric
-        self._regions: dict[bytes, tuple[np.ndarray, ...]] = {}
+        self._regions: dict[bytes, np.ndarray] = {}
         self._Pd_diag = np.ones(n)
+        self._x1 = np.ones(nx + 1)  # (x, 1): one product gives (U, y) of a region
+        self._as_buf = np.zeros(n)
         self._l_x = self._l[n:]  # views: the state rows' bounds are rewritten per tick
         self._u_x = self._u[n:]
         self._shift_x = _shift_index([(0, nu, N)], n)
@@ -353,6 +370,8 @@ class MPC:
             self._F2 = np.ascontiguousarray(2.0 * (self._Gamma.T @ QPhi))
             self._Pd = 2.0 * H
             self._Pd_diag = np.diag(self._Pd).copy()
+            self._c_hi = self._Pd_diag * self._u_hi
+            self._c_lo = self._Pd_diag * self._u_lo
             self._regions = {}
         else:
             H = sp.block_diag([Q] * N + [P] + [R] * N).toarray()
@@ -412,10 +431,13 @@ class MPC:
             self._update_vec(q=None, l=self._l, u=self._u)
         if self._warm:
             self._warm_start(self._ws_x, self._ws_y)
+        if self._chunked:  # the previous tick went on in PROBE_ITER chunks
+            self._set_chunk(self._first_chunk, 1)
+            self._chunked = False
         info, z, y = self._run()
         status_val, status, iters, t = info.status_val, info.status, info.iter, info.solve_time
         while self.active_set_step and status_val in _USABLE and math.isfinite(z @ z):
-            # A checkpoint every PROBE_ITER iterations while the budget lasts, and at "solved".
+            # A checkpoint after every chunk while the budget lasts, and at "solved".
             remaining = self._max_iter - iters
             if status_val != _SOLVED and remaining <= 0:
                 break
@@ -428,14 +450,10 @@ class MPC:
                 break
             # Not certified: OSQP goes on from its iterate.
             self._warm_start(z.copy(), y.copy())
-            chunk = min(self._probe, remaining)
-            if chunk != self._probe:
-                self._solver.update_settings(max_iter=chunk)
-            try:
-                info, z, y = self._run()
-            finally:
-                if chunk != self._probe:
-                    self._solver.update_settings(max_iter=self._probe)
+            chunk = min(PROBE_ITER, remaining)
+            self._set_chunk(chunk, chunk)
+            self._chunked = True
+            info, z, y = self._run()
             status_val, status = info.status_val, info.status
             iters, t = iters + info.iter, t + info.solve_time
         if status_val in _USABLE and math.isfinite(z @ z):
@@ -485,38 +503,41 @@ class MPC:
         hence the exact solution; None after ACTIVE_SET_MAX_ITER changes or a singular solve.
         For a given set, U and y are affine in x (:meth:`_region`, cached per theta).
         """
-        lo, hi, c, n = self._u_lo, self._u_hi, self._Pd_diag, self._n
-        up = y + c * (z - hi) > 0
-        dn = y + c * (z - lo) < 0
-        side = up.view(np.int8) - (dn & ~up).view(np.int8)
+        n, x1 = self._n, self._x1
+        x1[:-1] = x
+        side = self._side(z, y)
         key = side.tobytes()
         for _ in range(ACTIVE_SET_MAX_ITER):
-            region = self._regions.get(key)
-            if region is None:
-                region = self._region(side, key)
-                if region is None:
+            Mb = self._regions.get(key)
+            if Mb is None:
+                Mb = self._region(side, key)
+                if Mb is None:
                     return None
-            M, b = region
-            Uy = M @ x
-            Uy += b
+            Uy = Mb @ x1
             U, y = Uy[:n], Uy[n:]
-            up = y + c * (U - hi) > 0
-            dn = y + c * (U - lo) < 0
-            side = up.view(np.int8) - (dn & ~up).view(np.int8)
+            side = self._side(U, y)
             new = side.tobytes()
             if new == key:
                 return (U, y) if math.isfinite(Uy @ Uy) else None
             key = new
         return None
 
-    def _region(self, side: np.ndarray, key: bytes) -> tuple[np.ndarray, np.ndarray] | None:
-        """(M, b) with (U, y) = M x + b stacked, for the active set ``side`` (+1 upper, -1 lower,
+    def _side(self, U: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Active set of (U, y) as int8: +1 where y + c (U - u_max) > 0, -1 where
+        y + c (U - u_min) < 0, else 0 (never both: c > 0 and u_min < u_max)."""
+        t = self._as_buf
+        np.multiply(self._Pd_diag, U, out=t)
+        t += y
+        return (t > self._c_hi).view(np.int8) - (t < self._c_lo).view(np.int8)
+
+    def _region(self, side: np.ndarray, key: bytes) -> np.ndarray | None:
+        """[M | b] with (U, y) = M x + b stacked, for the active set ``side`` (+1 upper, -1 lower,
         0 free): one solve with P restricted to the free inputs."""
         n, nx = self._n, self.nx
         free = side == 0
         fixed = ~free
-        M = np.zeros((2 * n, nx))
-        b = np.zeros(2 * n)
+        Mb = np.zeros((2 * n, nx + 1))
+        M, b = Mb[:, :nx], Mb[:, nx]
         G, h = M[:n], b[:n]  # U = G x + h
         h[:] = np.where(side > 0, self._u_hi, np.where(side < 0, self._u_lo, 0.0))
         if free.any():
@@ -535,8 +556,8 @@ class MPC:
         b[n:][free] = 0.0
         if len(self._regions) >= MAX_REGIONS:
             self._regions.clear()
-        self._regions[key] = (M, b)
-        return M, b
+        self._regions[key] = Mb
+        return Mb
 
     def _fallback_plan(self) -> np.ndarray:
         """The previous plan shifted by one stage (last input repeated), or zeros."""
