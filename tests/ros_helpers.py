@@ -11,6 +11,7 @@ from rclpy.executors import Executor
 
 MESSAGE_TYPES = (
     "PlantState",
+    "Episode",
     "Control",
     "ObjectiveParams",
     "Trajectory",

@@ -20,6 +20,7 @@ from prefmpc_plant.model import oscillating_masses
 SIZES = {"iterations": 2, "n_pool": 12, "n_initial": 5, "n_eval": 3, "n_controllers": 4}
 GRAPH_TOPICS = {
     "/plant/state",
+    "/plant/episode",
     "/mpc/control",
     "/mpc/theta",
     "/mpc/theta_status",
@@ -111,6 +112,21 @@ def test_the_recording_holds_every_topic_and_is_consistent(pool_run):
         for t in range(horizon):  # replaying (x_t, u_t) through the model gives x_{t+1}
             x_next = plant.step(steps[t].x, controls[episode][t].u)
             np.testing.assert_array_equal(x_next, steps[t + 1].x)
+
+    # The plant's record of each episode (what the learner learns from) is what was recorded.
+    records = {msg.episode_id: msg for msg in bag["/plant/episode"]}
+    assert sorted(records) == sorted(states)
+    for episode, record in records.items():
+        horizon = record.steps
+        np.testing.assert_array_equal(
+            record.x.reshape(horizon + 1, -1), [states[episode][t].x for t in range(horizon + 1)]
+        )
+        np.testing.assert_array_equal(
+            record.u.reshape(horizon, -1), [controls[episode][t].u for t in range(horizon)]
+        )
+        assert list(record.theta_versions) == [
+            controls[episode][t].theta_version for t in range(horizon)
+        ]
 
     versions = [msg.version for msg in bag["/mpc/theta"]]
     assert versions == sorted(versions)

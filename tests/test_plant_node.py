@@ -1,4 +1,5 @@
-"""The plant node on real rclpy: resets with reasons, lockstep with /clock, realtime misses."""
+"""The plant node on real rclpy: resets with reasons, lockstep with /clock, realtime misses, and
+the record of every finished episode on /plant/episode."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from prefmpc_msgs.msg import Control, PlantState
+from prefmpc_msgs.msg import Control, Episode, PlantState
 from prefmpc_msgs.srv import ResetEpisode
 from prefmpc_plant import graph
 from prefmpc_plant.model import oscillating_masses
@@ -27,6 +28,10 @@ class Probe:
         self.states: list[PlantState] = []
         self.clock: list[Clock] = []
         self.status: list[DiagnosticStatus] = []
+        self.episodes: list[Episode] = []
+        self.node.create_subscription(
+            Episode, graph.EPISODE_TOPIC, self.episodes.append, graph.STREAM_QOS
+        )
         self.node.create_subscription(
             PlantState, graph.STATE_TOPIC, self.states.append, graph.STREAM_QOS
         )
@@ -63,7 +68,7 @@ def test_lockstep_steps_once_per_control_and_publishes_clock(ros_context, execut
     plant = PlantNode(context=ros_context, parameter_overrides=[Parameter("horizon", value=3)])
     executor.add_node(plant)
     probe = Probe(ros_context, executor)
-    assert probe.call_reset(executor, episode_id=4, x0=X0).accepted
+    assert probe.call_reset(executor, episode_id=4, x0=X0, purpose="pool c0_1 s3").accepted
     spin_until(executor, lambda: len(probe.states) == 1)
     model = oscillating_masses()
     x = np.array(X0)
@@ -71,7 +76,7 @@ def test_lockstep_steps_once_per_control_and_publishes_clock(ros_context, execut
     for step, u in enumerate(inputs):
         stale = Control(episode_id=3, step=step, u=[9.0, 9.0])  # another episode: ignored
         probe.control.publish(stale)
-        probe.control.publish(Control(episode_id=4, step=step, u=u))
+        probe.control.publish(Control(episode_id=4, step=step, u=u, theta_version=7 + step))
         spin_until(executor, lambda n=step + 2: len(probe.states) == n)
         x = model.step(x, np.clip(u, -2.0, 2.0))
         np.testing.assert_array_equal(probe.states[-1].x, x)
@@ -82,6 +87,13 @@ def test_lockstep_steps_once_per_control_and_publishes_clock(ros_context, execut
     stamps = [c.clock.sec + c.clock.nanosec * 1e-9 for c in probe.clock]
     np.testing.assert_allclose(stamps, [0.0, 0.2, 0.4, 0.6])
     spin_until(executor, lambda: any("done" in s.message for s in probe.status))
+    spin_until(executor, lambda: probe.episodes)
+    (episode,) = probe.episodes
+    assert (episode.episode_id, episode.purpose, episode.steps) == (4, "pool c0_1 s3", 3)
+    np.testing.assert_array_equal(np.reshape(episode.x, (4, 6)), [s.x for s in probe.states])
+    np.testing.assert_array_equal(np.reshape(episode.u, (3, 2)), np.clip(inputs, -2.0, 2.0))
+    assert list(episode.theta_versions) == [7, 8, 9]
+    assert episode.missed_controls == 0
 
 
 def test_realtime_holds_the_input_and_counts_missed_controls(ros_context, executor):
@@ -95,3 +107,6 @@ def test_realtime_holds_the_input_and_counts_missed_controls(ros_context, execut
     spin_until(executor, lambda: any("done" in s.message for s in probe.status))
     missed = [s for s in probe.status if s.message == "missed control"]
     assert [m.values[2].value for m in missed] == ["1", "2", "3", "4"]
+    spin_until(executor, lambda: probe.episodes)
+    assert probe.episodes[0].missed_controls == 4
+    assert list(probe.episodes[0].theta_versions) == [0, 0, 0, 0]  # no control: zero input held

@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>prefmpc_msgs</exec_depend>
+  <exec_depend>prefmpc_plant</exec_depend>
   <exec_depend>prefmpc_learner</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pandas</exec_depend>

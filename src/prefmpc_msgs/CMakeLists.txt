@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlantState.msg"
+  "msg/Episode.msg"
   "msg/Control.msg"
   "msg/ObjectiveParams.msg"
   "msg/Trajectory.msg"

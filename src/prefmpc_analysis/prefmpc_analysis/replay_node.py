@@ -10,13 +10,13 @@ import time
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from prefmpc_analysis.recording import Recording
 from prefmpc_analysis.replay import CLOCK_TOPIC, Cursor, schedule
 from prefmpc_bringup.typestore import message_class
+from prefmpc_plant.graph_node import GraphNode
 
 TICK = 0.001  # s: timer period, the resolution of the replay's timing
 QUEUE_DEPTH = 1000
@@ -31,7 +31,7 @@ def replay_qos(latched: bool) -> QoSProfile:
     )
 
 
-class Player(Node):
+class Player(GraphNode):
     """Publishes `recording` at `rate` once `start()` is called; `done` once a pass ended."""
 
     def __init__(

@@ -28,6 +28,7 @@ from rclpy.task import Future
 
 from prefmpc_msgs.msg import LearnerStatus
 from prefmpc_plant import graph
+from prefmpc_plant.graph_node import GraphNode
 
 FINAL_SPIN = 0.5  # s the graph keeps running after the learner finished, for the recorder
 # node name -> its class, for running it in this process
@@ -67,6 +68,11 @@ class RunSettings:
     labeler: str = "oracle"
     record: bool = True
     executor: str = "single"
+    parameter_services: bool = False
+    """One-process mode: give each node rclpy's six parameter services (``ros2 param``). Off by
+    default: the nodes read their parameters once at start, and 36 more services in the one
+    executor's wait set cost about a fifth of its tick rate (README, Benchmarks). Nodes run
+    with ``--processes`` or by the launch file always have them."""
 
     @property
     def nodes(self) -> list[str]:
@@ -91,7 +97,7 @@ class RunSettings:
         return self.out / "summary.json"
 
 
-class StatusMonitor(Node):
+class StatusMonitor(GraphNode):
     """Calls `on_status` for every /learner/status message (progress for the command line)."""
 
     def __init__(self, on_status: Callable[[LearnerStatus], None], **kwargs) -> None:
@@ -118,7 +124,7 @@ def make_executor(kind: str, context: Context):
 
 
 def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], None]) -> dict:
-    """Every node on one SingleThreadedExecutor in this process; returns the summary."""
+    """Every node on one executor in this process; returns the summary."""
     settings.out.mkdir(parents=True, exist_ok=True)
     context = Context()
     rclpy.init(context=context)
@@ -133,11 +139,14 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
                 continue
             overrides = [Parameter(k, value=v) for k, v in settings.parameters(name).items()]
             node = _node_class(name)(
-                context=context, cli_args=cli_args, parameter_overrides=overrides
+                context=context,
+                cli_args=cli_args,
+                parameter_overrides=overrides,
+                start_parameter_services=settings.parameter_services,
             )
             nodes.append(node)
             executor.add_node(node)
-        monitor = StatusMonitor(on_status, context=context)
+        monitor = StatusMonitor(on_status, context=context, start_parameter_services=False)
         nodes.append(monitor)
         executor.add_node(monitor)
         learner = next(n for n in nodes if n.get_name() == "learner")

@@ -23,7 +23,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -43,9 +42,11 @@ from rosbags.interfaces import (
 
 from prefmpc_bringup.bag_writer import BagWriter
 from prefmpc_bringup.typestore import message_class
+from prefmpc_plant.graph_node import GraphNode
 
 GRAPH_TOPICS = [
     "/plant/state",
+    "/plant/episode",
     "/mpc/control",
     "/mpc/theta",
     "/learner/status",
@@ -99,7 +100,7 @@ def offered_qos(info: TopicEndpointInfo) -> Qos:
     )
 
 
-class Recorder(Node):
+class Recorder(GraphNode):
     """Records the graph's topics into the bag folder `output`; the bag is closed on destroy.
 
     Topics are subscribed when they appear in the graph with a publisher (their type and QoS

@@ -52,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="one-process executor: rclpy's SingleThreadedExecutor (default) or its experimental "
         "EventsExecutor (about 5x the ticks/s; see the README for its caveats)",
     )
+    parser.add_argument(
+        "--parameter-services",
+        action="store_true",
+        help="one-process mode: start every node's parameter services (ros2 param); they cost "
+        "tick rate, and --processes always has them",
+    )
     for flag, param in SIZE_FLAGS.items():
         parser.add_argument(f"--{flag.replace('_', '-')}", type=int, help=f"learner {param}")
 
@@ -99,6 +105,7 @@ def main(args: argparse.Namespace) -> int:
         record=not args.no_record,
         executor=args.executor,
         labeler=args.labeler,
+        parameter_services=args.parameter_services,
     )
     if args.params:
         settings.params_file = args.params

@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.node import Node
 from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.task import Future
 
@@ -41,6 +40,7 @@ from prefmpc_msgs.msg import LearnerStatus, PendingQuery
 from prefmpc_msgs.srv import Answer as AnswerSrv
 from prefmpc_msgs.srv import Compare
 from prefmpc_plant import graph
+from prefmpc_plant.graph_node import GraphNode
 from prefmpc_plant.model import DEFAULT_PLANT
 from prefmpc_plant.plant_node import make_plant
 from prefmpc_plant.spin import spin_node
@@ -61,7 +61,7 @@ def _read_only(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text, read_only=True)
 
 
-class HumanNode(Node):
+class HumanNode(GraphNode):
     """Asks a person each preference query and answers the learner once the person has."""
 
     def __init__(self, **kwargs) -> None:

@@ -30,7 +30,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.task import Future
 
 from prefmpc_learner.al_loop import (
@@ -42,19 +41,19 @@ from prefmpc_learner.al_loop import (
     split_generators,
 )
 from prefmpc_learner.durable_log import DurableLog
-from prefmpc_learner.episode_log import EpisodeLog
+from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.messages import trajectory_message
 from prefmpc_learner.strategies import STRATEGIES
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
-from prefmpc_msgs.msg import Control, LearnerStatus, ObjectiveParams, PlantState
+from prefmpc_msgs.msg import Episode, LearnerStatus, ObjectiveParams
 from prefmpc_msgs.srv import Compare, ResetEpisode
 from prefmpc_plant import graph
-from prefmpc_plant.messages import vector
+from prefmpc_plant.graph_node import GraphNode
 from prefmpc_plant.model import DEFAULT_PLANT
 from prefmpc_plant.plant_node import make_plant
 
-WATCHDOG_PERIOD = 0.005  # s: resolution of the learner's sleeps and timeouts
+WATCHDOG_MIN_DELAY = 0.005  # s: the watchdog fires at the earliest deadline, at most this often
 GRAPH_STRATEGIES = tuple(s for s in STRATEGIES if s != "full")
 LABELS = {
     Compare.Response.PREFER_FIRST: 1.0,
@@ -98,7 +97,7 @@ def _int(text: str, low: int = 0, high: int = 1_000_000) -> ParameterDescriptor:
     )
 
 
-class LearnerNode(Node):
+class LearnerNode(GraphNode):
     """Drives one AL run of one strategy through the plant, the MPC and the labeller."""
 
     def __init__(self, **kwargs) -> None:
@@ -144,7 +143,7 @@ class LearnerNode(Node):
         self.version = 0
         self.active_controller: str | None = None
         self.episode_id = 0
-        self.episode: EpisodeLog | None = None
+        self.episode_steps = 0
         self.episode_done: Future | None = None
         self.episode_of: dict[tuple[str, str], int] = {}  # trajectory key -> its episode id
         self.acks: dict[int, Future] = {}
@@ -159,17 +158,18 @@ class LearnerNode(Node):
         self.status_pub = self.create_publisher(
             LearnerStatus, graph.LEARNER_STATUS_TOPIC, graph.LATCHED_QOS
         )
-        self.create_subscription(PlantState, graph.STATE_TOPIC, self.on_state, graph.STREAM_QOS)
-        self.create_subscription(Control, graph.CONTROL_TOPIC, self.on_control, graph.STREAM_QOS)
+        self.create_subscription(Episode, graph.EPISODE_TOPIC, self.on_episode, graph.STREAM_QOS)
         self.create_subscription(
             DiagnosticStatus, graph.THETA_STATUS_TOPIC, self.on_theta_status, graph.LATCHED_QOS
         )
         self.reset_client = self.create_client(ResetEpisode, graph.RESET_SERVICE)
         self.compare_client = self.create_client(Compare, graph.COMPARE_SERVICE)
         self.start_timer = self.create_timer(0.0, self.on_start, clock=self.steady)
-        # One steady timer serves every sleep and timeout (no timer created per wait).
+        # One steady timer serves every sleep and timeout (no timer created per wait); it is
+        # armed for the earliest deadline only, so it costs the executor nothing meanwhile.
         self.deadlines: list[tuple[float, Future, Exception | None]] = []
-        self.watchdog = self.create_timer(WATCHDOG_PERIOD, self.on_watchdog)
+        self.watchdog = self.create_timer(WATCHDOG_MIN_DELAY, self.on_watchdog, clock=self.steady)
+        self.watchdog.cancel()
 
     # ---- callbacks ---------------------------------------------------------------------------
     def on_start(self) -> None:
@@ -177,26 +177,32 @@ class LearnerNode(Node):
         # Keep a reference: an executor may hold tasks weakly, and a collected task never resumes.
         self.run_task = self.executor.create_task(self.run())
 
-    def on_state(self, msg: PlantState) -> None:
-        if self.episode is not None and msg.episode_id == self.episode.episode_id:
-            self.episode.add_state(msg.step, vector(msg.x))
-            self._check_episode()
-
-    def on_control(self, msg: Control) -> None:
-        if self.episode is not None and msg.episode_id == self.episode.episode_id:
-            self.counts["ticks"] += 1
-            self.episode.add_control(msg.step, vector(msg.u), msg.theta_version)
-            self._check_episode()
+    def on_episode(self, msg: Episode) -> None:
+        """The plant's record of the episode being run (others are ignored)."""
+        done = self.episode_done
+        if done is None or done.done() or msg.episode_id != self.episode_id:
+            return
+        try:
+            record = EpisodeRecord.from_flat(
+                msg.episode_id,
+                self.episode_steps,
+                self.plant.nx,
+                self.plant.nu,
+                msg.x,
+                msg.u,
+                msg.theta_versions,
+            )
+        except MalformedEpisodeError as exc:
+            done.set_exception(exc)
+            return
+        self.counts["ticks"] += self.episode_steps
+        done.set_result(record)
 
     def on_theta_status(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
         future = self.acks.get(int(values.get("version", -1)))
         if future is not None and not future.done():
             future.set_result(msg)
-
-    def _check_episode(self) -> None:
-        if self.episode.complete and not self.episode_done.done():
-            self.episode_done.set_result(self.episode)
 
     # ---- the run -----------------------------------------------------------------------------
     async def run(self) -> None:
@@ -238,15 +244,14 @@ class LearnerNode(Node):
             await self.sleep(0.05)
 
     async def run_episode(self, task: SimTask):
-        """One trajectory of `task` through the graph (reruns an episode with mixed versions)."""
+        """One trajectory of `task` through the graph, from the plant's record of the episode;
+        an episode with mixed theta versions, or whose record does not fit, is rerun."""
         controller, state_id = task.key
         purpose = self.purpose(state_id)
         version = await self.activate(controller, task.theta, task.theta_version)
         for attempt in range(1, self.max_attempts + 1):
             self.episode_id += 1
-            self.episode = EpisodeLog(
-                self.episode_id, task.n_steps, self.plant.nx, self.plant.nu, version
-            )
+            self.episode_steps = task.n_steps
             self.episode_done = Future()
             request = ResetEpisode.Request(
                 episode_id=self.episode_id,
@@ -259,17 +264,26 @@ class LearnerNode(Node):
             )
             if not response.accepted:
                 raise GraphError(f"plant refused episode {self.episode_id}: {response.reason}")
-            log = await self.within(self.episode_done, self.episode_timeout, "episode")
+            try:
+                record = await self.within(self.episode_done, self.episode_timeout, "episode")
+            except MalformedEpisodeError as exc:
+                problem = f"sent a record that does not fit: {exc}"
+            else:
+                mixed = record.mixed_versions(version)
+                if not mixed:
+                    self.counts["episodes"] += 1
+                    self.episode_of[task.key] = self.episode_id
+                    return record.trajectory(controller, version)
+                problem = f"saw theta versions {mixed} besides {version}"
             self.counts["episodes"] += 1
-            if not log.mixed_versions:
-                self.episode_of[task.key] = self.episode_id
-                return log.trajectory(controller)
             self.counts["reruns"] += 1
             self.get_logger().warning(
-                f"episode {self.episode_id} ({controller}, {state_id}) saw theta versions "
-                f"{log.mixed_versions} besides {version}; rerun {attempt}/{self.max_attempts}"
+                f"episode {self.episode_id} ({controller}, {state_id}) {problem}; "
+                f"rerun {attempt}/{self.max_attempts}"
             )
-        raise GraphError(f"{controller} on {state_id}: mixed theta versions in every attempt")
+        raise GraphError(
+            f"{controller} on {state_id}: no clean episode in {self.max_attempts} attempts"
+        )
 
     def purpose(self, state_id: str) -> str:
         if state_id in self.loop.problem.eval_states:
@@ -399,7 +413,7 @@ class LearnerNode(Node):
         if timeout <= 0:
             return await future
         entry = (time.monotonic() + timeout, future, GraphError(f"no {what} within {timeout} s"))
-        self.deadlines.append(entry)
+        self.add_deadline(entry)
         try:
             return await future
         finally:
@@ -409,8 +423,21 @@ class LearnerNode(Node):
     async def sleep(self, seconds: float) -> None:
         """Wait `seconds` of wall time while the executor serves everything else."""
         future = Future()
-        self.deadlines.append((time.monotonic() + seconds, future, None))
+        self.add_deadline((time.monotonic() + seconds, future, None))
         await future
+
+    def add_deadline(self, entry: tuple[float, Future, Exception | None]) -> None:
+        self.deadlines.append(entry)
+        self.arm_watchdog()
+
+    def arm_watchdog(self) -> None:
+        """Let the watchdog fire at the earliest deadline, or not at all when there is none."""
+        if not self.deadlines:
+            self.watchdog.cancel()
+            return
+        delay = min(deadline for deadline, _, _ in self.deadlines) - time.monotonic()
+        self.watchdog.timer_period_ns = round(1e9 * max(delay, WATCHDOG_MIN_DELAY))
+        self.watchdog.reset()
 
     def on_watchdog(self) -> None:
         """Settle the futures whose deadline passed: a sleep ends, a wait times out."""
@@ -423,6 +450,7 @@ class LearnerNode(Node):
                     future.set_result(None)
                 else:
                     future.set_exception(error)
+        self.arm_watchdog()
 
 
 def main(args: list[str] | None = None) -> int:

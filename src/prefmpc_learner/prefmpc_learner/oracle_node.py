@@ -13,7 +13,6 @@ import time
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.node import Node
 from rclpy.service_introspection import ServiceIntrospectionState
 
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
@@ -21,6 +20,7 @@ from prefmpc_learner.metrics import EPS
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_msgs.srv import Compare
 from prefmpc_plant import graph
+from prefmpc_plant.graph_node import GraphNode
 from prefmpc_plant.messages import duration_message
 from prefmpc_plant.model import DEFAULT_PLANT
 from prefmpc_plant.plant_node import make_plant
@@ -32,7 +32,7 @@ def _descriptor(text: str, low: float | None = None, high: float | None = None):
     return ParameterDescriptor(description=text, read_only=True, floating_point_range=ranges)
 
 
-class OracleNode(Node):
+class OracleNode(GraphNode):
     """Answers preference queries at once with an automatic preference function."""
 
     def __init__(self, **kwargs) -> None:

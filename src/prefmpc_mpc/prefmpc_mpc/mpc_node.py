@@ -14,19 +14,19 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 
 from prefmpc_mpc.messages import control_message, solver_status, theta_from_message
 from prefmpc_mpc.mpc import DEFAULT_HORIZON, MPC
 from prefmpc_mpc.theta import InvalidThetaError
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
 from prefmpc_plant import graph
+from prefmpc_plant.graph_node import GraphNode
 from prefmpc_plant.messages import vector
 from prefmpc_plant.plant_node import declare_plant
 from prefmpc_plant.spin import spin_node
 
 
-class MPCNode(Node):
+class MPCNode(GraphNode):
     """Answers every plant state with the MPC input for the current theta."""
 
     def __init__(self, **kwargs) -> None:

@@ -1,4 +1,5 @@
-"""Episodes of a plant: start from x0, advance one step per input, count missed inputs.
+"""Episodes of a plant: start from x0, advance one step per input, count missed inputs, and keep
+the record of the episode (states, inputs applied, the theta version behind each input).
 
 The plant node is a thin layer over this; keeping the bookkeeping here makes it testable without
 ROS and keeps the node the only integrator of the dynamics in the graph.
@@ -20,7 +21,8 @@ class EpisodeRunner:
 
     Inputs outside the input box are saturated to it (an actuator limit); a non-finite input or
     one of the wrong size is refused. `total_steps` counts steps over all episodes, so that sim
-    time (`total_steps * Ts`) is monotone across episodes.
+    time (`total_steps * Ts`) is monotone across episodes. `states`, `inputs` and `versions`
+    hold the episode so far (rows 0..step of states, 0..step-1 of the others).
     """
 
     def __init__(self, plant: LinearPlant, default_horizon: int) -> None:
@@ -33,8 +35,13 @@ class EpisodeRunner:
         self.horizon = 0
         self.x = np.zeros(plant.nx)
         self.held_u = np.zeros(plant.nu)
+        self.held_version = 0
         self.missed = 0
         self.total_steps = 0
+        self.purpose = ""
+        self.states = np.zeros((1, plant.nx))
+        self.inputs = np.zeros((0, plant.nu))
+        self.versions = np.zeros(0, dtype=np.uint32)
 
     @property
     def active(self) -> bool:
@@ -46,7 +53,7 @@ class EpisodeRunner:
         """Simulated time [s] of the current state."""
         return self.total_steps * self.plant.Ts
 
-    def start(self, episode_id: int, x0: np.ndarray, horizon: int = 0) -> None:
+    def start(self, episode_id: int, x0: np.ndarray, horizon: int = 0, purpose: str = "") -> None:
         """Begin episode `episode_id` at `x0`, which must lie in the initial-state box X0."""
         x0 = np.asarray(x0, dtype=float)
         if episode_id < 1:
@@ -71,7 +78,13 @@ class EpisodeRunner:
         self.horizon = horizon or self.default_horizon
         self.x = x0.copy()
         self.held_u = np.zeros(self.plant.nu)
+        self.held_version = 0
         self.missed = 0
+        self.purpose = purpose
+        self.states = np.empty((self.horizon + 1, self.plant.nx))
+        self.states[0] = x0
+        self.inputs = np.empty((self.horizon, self.plant.nu))
+        self.versions = np.zeros(self.horizon, dtype=np.uint32)
 
     def check_input(self, u: np.ndarray) -> np.ndarray:
         """The input as applied: right size, finite, saturated to the input box."""
@@ -82,18 +95,22 @@ class EpisodeRunner:
             raise EpisodeError("u has non-finite values")
         return np.clip(u, self.plant.u_min, self.plant.u_max)
 
-    def advance(self, u: np.ndarray) -> np.ndarray:
-        """Apply `u` for one step; returns the new state."""
+    def advance(self, u: np.ndarray, theta_version: int = 0) -> np.ndarray:
+        """Apply `u` (from a control made with `theta_version`) for one step; returns the new
+        state."""
         if not self.active:
             raise EpisodeError("no active episode")
         u = self.check_input(u)
         self.x = self.plant.step(self.x, u)
-        self.held_u = u
+        self.inputs[self.step] = u
+        self.versions[self.step] = theta_version
+        self.held_u, self.held_version = u, theta_version
         self.step += 1
+        self.states[self.step] = self.x
         self.total_steps += 1
         return self.x
 
     def advance_holding(self) -> np.ndarray:
         """Realtime mode with no input for this step: hold the last one and count a miss."""
         self.missed += 1
-        return self.advance(self.held_u)
+        return self.advance(self.held_u, self.held_version)

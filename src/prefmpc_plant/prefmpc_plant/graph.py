@@ -14,6 +14,7 @@ from rclpy.qos import (
 )
 
 STATE_TOPIC = "/plant/state"
+EPISODE_TOPIC = "/plant/episode"
 CONTROL_TOPIC = "/mpc/control"
 THETA_TOPIC = "/mpc/theta"
 THETA_STATUS_TOPIC = "/mpc/theta_status"

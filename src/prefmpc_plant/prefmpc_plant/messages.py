@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 
-from prefmpc_msgs.msg import PlantState
+from prefmpc_msgs.msg import Episode, PlantState
 from prefmpc_plant.episode import EpisodeRunner
 
 
@@ -27,6 +27,23 @@ def state_message(runner: EpisodeRunner, stamp: Time) -> PlantState:
     msg.header.stamp = stamp
     msg.x = runner.x.tolist()
     msg.y = runner.plant.output(runner.x).tolist()
+    return msg
+
+
+def episode_message(runner: EpisodeRunner, stamp: Time) -> Episode:
+    """The record of the runner's episode so far (complete once the episode is done)."""
+    msg = Episode(
+        episode_id=runner.episode_id,
+        purpose=runner.purpose,
+        nx=runner.plant.nx,
+        nu=runner.plant.nu,
+        steps=runner.step,
+        missed_controls=runner.missed,
+    )
+    msg.header.stamp = stamp
+    msg.x = runner.states[: runner.step + 1].ravel().tolist()
+    msg.u = runner.inputs[: runner.step].ravel().tolist()
+    msg.theta_versions = runner.versions[: runner.step].tolist()
     return msg
 
 

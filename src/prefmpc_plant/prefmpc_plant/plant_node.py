@@ -1,6 +1,7 @@
 """The plant node: the only integrator of the dynamics in the graph.
 
-Publishes /plant/state, subscribes /mpc/control, serves /plant/reset. Two modes:
+Publishes /plant/state every step and /plant/episode (the whole episode) after its last step,
+subscribes /mpc/control, serves /plant/reset. Two modes:
 - lockstep: advances one step when the control for the current step arrives and publishes
   /clock (sim time = steps so far x Ts), so a run goes as fast as the loop and is deterministic;
 - realtime: a wall-clock timer at Ts holds the latest control; a step without a control for it
@@ -19,11 +20,12 @@ from rclpy.node import Node
 from rclpy.service_introspection import ServiceIntrospectionState
 from rosgraph_msgs.msg import Clock
 
-from prefmpc_msgs.msg import Control, PlantState
+from prefmpc_msgs.msg import Control, Episode, PlantState
 from prefmpc_msgs.srv import ResetEpisode
 from prefmpc_plant import graph
 from prefmpc_plant.episode import EpisodeError, EpisodeRunner
-from prefmpc_plant.messages import state_message, time_message, vector
+from prefmpc_plant.graph_node import GraphNode
+from prefmpc_plant.messages import episode_message, state_message, time_message, vector
 from prefmpc_plant.model import (
     DEFAULT_PLANT,
     LinearPlant,
@@ -72,7 +74,7 @@ def declare_plant(node: Node) -> LinearPlant:
     return make_plant(model, ts)
 
 
-class PlantNode(Node):
+class PlantNode(GraphNode):
     """Simulates a linear plant episode by episode for the MPC and the learner."""
 
     def __init__(self, **kwargs) -> None:
@@ -95,9 +97,10 @@ class PlantNode(Node):
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         self.runner = EpisodeRunner(declare_plant(self), horizon)
-        self.pending_u = None  # realtime: the control received for the current step, if any
+        self.pending = None  # realtime: (u, theta version) received for the current step, if any
 
         self.state_pub = self.create_publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
+        self.episode_pub = self.create_publisher(Episode, graph.EPISODE_TOPIC, graph.STREAM_QOS)
         self.status_pub = self.create_publisher(
             DiagnosticStatus, graph.PLANT_STATUS_TOPIC, graph.STREAM_QOS
         )
@@ -132,6 +135,7 @@ class PlantNode(Node):
             self.clock_pub.publish(Clock(clock=stamp))
         self.state_pub.publish(state_message(self.runner, stamp))
         if not self.runner.active:
+            self.episode_pub.publish(episode_message(self.runner, stamp))
             self.report(f"episode {self.runner.episode_id} done", DiagnosticStatus.OK)
 
     def report(self, message: str, level: bytes) -> None:
@@ -151,13 +155,15 @@ class PlantNode(Node):
 
     def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response):
         try:
-            self.runner.start(request.episode_id, vector(request.x0), request.horizon)
+            self.runner.start(
+                request.episode_id, vector(request.x0), request.horizon, request.purpose
+            )
         except EpisodeError as exc:
             response.accepted = False
             response.reason = str(exc)
             self.get_logger().warning(f"reset refused: {exc}")
             return response
-        self.pending_u = None
+        self.pending = None
         response.accepted = True
         response.initial = state_message(self.runner, self.stamp())
         self.publish_state()
@@ -178,16 +184,16 @@ class PlantNode(Node):
             self.report(f"control refused: {exc}", DiagnosticStatus.ERROR)
             return
         if self.mode == "lockstep":
-            runner.advance(u)
+            runner.advance(u, msg.theta_version)
             self.publish_state()
         else:
-            self.pending_u = u
+            self.pending = (u, msg.theta_version)
 
     def on_timer(self) -> None:
         runner = self.runner
         if not runner.active:
             return
-        if self.pending_u is None:
+        if self.pending is None:
             runner.advance_holding()
             self.get_logger().warning(
                 f"episode {runner.episode_id}: no control for step {runner.step - 1}; "
@@ -195,8 +201,8 @@ class PlantNode(Node):
             )
             self.report("missed control", DiagnosticStatus.WARN)
         else:
-            runner.advance(self.pending_u)
-            self.pending_u = None
+            runner.advance(*self.pending)
+            self.pending = None
         self.publish_state()
 
 

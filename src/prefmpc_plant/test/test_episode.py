@@ -27,6 +27,21 @@ def test_episode_advances_with_the_plant_model_and_ends_at_the_horizon(runner):
         runner.advance(u)
 
 
+def test_the_episode_record_holds_states_applied_inputs_and_theta_versions(runner):
+    x0 = np.array([0.1, -0.2, 0.05, 0.0, 0.01, -0.05])
+    runner.start(1, x0, purpose="evaluation c0_2 e1")
+    runner.advance([5.0, 0.0], theta_version=3)  # saturates to 2.0
+    runner.advance_holding()  # realtime miss: holds u and its version
+    runner.advance([0.0, -0.5], theta_version=4)
+    np.testing.assert_array_equal(runner.inputs, [[2.0, 0.0], [2.0, 0.0], [0.0, -0.5]])
+    assert runner.versions.tolist() == [3, 3, 4]
+    assert runner.purpose == "evaluation c0_2 e1"
+    x = [x0]
+    for u in runner.inputs:
+        x.append(runner.plant.step(x[-1], u))
+    np.testing.assert_array_equal(runner.states, x)
+
+
 def test_inputs_saturate_to_the_box_and_bad_inputs_are_refused(runner):
     runner.start(1, np.zeros(6))
     np.testing.assert_array_equal(runner.check_input([5.0, -9.0]), [2.0, -2.0])
