@@ -11,6 +11,9 @@ import numpy as np
 
 from prefmpc_plant.model import LinearPlant
 
+MAX_HORIZON = 100_000
+"""Steps an episode may have: its record is kept in memory and sent as one message."""
+
 
 class EpisodeError(ValueError):
     """A reset or an input that the plant refuses; the message says why."""
@@ -26,8 +29,8 @@ class EpisodeRunner:
     """
 
     def __init__(self, plant: LinearPlant, default_horizon: int) -> None:
-        if default_horizon < 1:
-            raise EpisodeError(f"horizon must be >= 1, got {default_horizon}")
+        if not 1 <= default_horizon <= MAX_HORIZON:
+            raise EpisodeError(f"horizon must be in [1, {MAX_HORIZON}], got {default_horizon}")
         self.plant = plant
         self.default_horizon = default_horizon
         self.episode_id = 0
@@ -71,8 +74,10 @@ class EpisodeRunner:
                 f"x0[{i}]={x0[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]" for i in outside
             )
             raise EpisodeError(f"x0 is outside the initial-state box X0: {detail}")
-        if horizon < 0:
-            raise EpisodeError(f"horizon must be >= 0 (0 = default), got {horizon}")
+        if not 0 <= horizon <= MAX_HORIZON:
+            raise EpisodeError(
+                f"horizon must be in [0, {MAX_HORIZON}] (0 = default), got {horizon}"
+            )
         self.episode_id = episode_id
         self.step = 0
         self.horizon = horizon or self.default_horizon

@@ -66,6 +66,12 @@ def test_reset_refuses_with_a_reason(runner, episode_id, x0, reason):
     assert runner.episode_id == 0
 
 
+def test_an_episode_too_long_to_keep_in_memory_is_refused(runner):
+    with pytest.raises(EpisodeError, match=r"horizon must be in \[0, 100000\]"):
+        runner.start(1, np.zeros(6), horizon=2**32 - 1)  # a uint32 from a reset request
+    assert runner.episode_id == 0
+
+
 def test_a_reused_episode_id_is_refused_and_time_is_monotone_across_episodes(runner):
     runner.start(1, np.zeros(6), horizon=2)
     runner.advance(np.zeros(2))
