@@ -182,6 +182,8 @@ class LearnerNode(GraphNode):
         done = self.episode_done
         if done is None or done.done() or msg.episode_id != self.episode_id:
             return
+        self.counts["episodes"] += 1
+        self.counts["ticks"] += self.episode_steps
         try:
             record = EpisodeRecord.from_flat(
                 msg.episode_id,
@@ -195,7 +197,6 @@ class LearnerNode(GraphNode):
         except MalformedEpisodeError as exc:
             done.set_exception(exc)
             return
-        self.counts["ticks"] += self.episode_steps
         done.set_result(record)
 
     def on_theta_status(self, msg: DiagnosticStatus) -> None:
@@ -271,11 +272,9 @@ class LearnerNode(GraphNode):
             else:
                 mixed = record.mixed_versions(version)
                 if not mixed:
-                    self.counts["episodes"] += 1
                     self.episode_of[task.key] = self.episode_id
                     return record.trajectory(controller, version)
                 problem = f"saw theta versions {mixed} besides {version}"
-            self.counts["episodes"] += 1
             self.counts["reruns"] += 1
             self.get_logger().warning(
                 f"episode {self.episode_id} ({controller}, {state_id}) {problem}; "
