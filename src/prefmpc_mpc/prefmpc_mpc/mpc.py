@@ -167,7 +167,9 @@ class MPC:
         eps_abs, eps_rel: OSQP tolerances.
         max_iter: OSQP iteration limit.
         formulation: "condensed" (fast, default) or "sparse" (states as variables).
-        osqp_settings: extra OSQP settings overriding :data:`OSQP_SETTINGS`.
+        osqp_settings: extra OSQP settings overriding :data:`OSQP_SETTINGS`. With the
+            active-set step, OSQP's ``max_iter`` and ``check_termination`` are set per chunk
+            (:data:`PROBE_ITER`); ``max_iter`` above is the budget of a tick.
         active_set: use the exact active-set step (condensed formulation without state rows
             only; see the module docstring). False: OSQP alone.
     """
