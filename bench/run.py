@@ -14,6 +14,9 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   (the baseline; skipped with ``--quick``).
 * ``seeds``: 10 seeds on 2 processes (`run_experiment`, spawn) vs the same seeds sequentially,
   estimated as the sum of the per-seed wall times the workers measured.
+* ``graph``: closed-loop lockstep ticks/s through the ROS 2 graph, in one process (default and
+  events executor) and one process per node, beside a bare rclpy ping-pong and the direct
+  simulation (`bench_graph.run`, each figure in a fresh process, in a private ROS domain).
 
 ``--json PATH`` writes every figure, the raw benchmark dicts and the BLAS info.
 """
@@ -32,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_mpc
 from timing import Figure, blas_info, table, timed
 
-SECTIONS = ("mpc", "loop", "train", "iteration", "seed", "seeds")
+SECTIONS = ("mpc", "loop", "train", "iteration", "seed", "seeds", "graph")
 
 
 def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
@@ -182,6 +185,29 @@ def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
             note=f"mean per-seed time in the workers {sum(per_seed) / len(per_seed):.2f} s",
         )
     ]
+
+
+def section_graph(raw: dict[str, Any], quick: bool) -> list[Figure]:
+    import bench_graph
+
+    from prefmpc_bringup.isolation import isolate
+
+    isolate()
+    r = bench_graph.run(30 if quick else 60)
+    raw["graph"] = r
+    rows = [
+        ("graph ticks/s, one process", "graph_single", "pingpong_single", (">=", 1000.0)),
+        ("graph ticks/s, events executor", "graph_events", "pingpong_events", None),
+        ("graph ticks/s, --processes", "graph_processes", "pingpong_single", None),
+    ]
+    out = [
+        Figure(
+            name, r[key], "/s", r[base], f"bare rclpy ping-pong, {base[9:]} executor", True, target
+        )
+        for name, key, base, target in rows
+    ]
+    out.append(Figure("direct simulation steps/s", r["direct"], "/s", higher_is_better=True))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
