@@ -39,11 +39,7 @@ def executor(ros_context):
     """A SingleThreadedExecutor on the test's Context; nodes added to it are destroyed after."""
     from rclpy.executors import SingleThreadedExecutor
 
-    ex = SingleThreadedExecutor(context=ros_context)
-    try:
+    from ros_helpers import owned
+
+    with owned(SingleThreadedExecutor(context=ros_context)) as ex:
         yield ex
-    finally:
-        for node in list(ex.get_nodes()):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown()

@@ -59,9 +59,9 @@ def _summary(wall: np.ndarray) -> dict[str, float]:
 
 def _solve_pass(
     plant: LinearPlant, thetas: list[Theta], x0s: np.ndarray, kw: dict[str, Any]
-) -> dict[str, tuple[np.ndarray, ...]]:
+) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray]:
     """One pass over every episode with fresh MPCs: per formulation, per-solve wall time, OSQP
-    time, iterations, and whether the condensed plan touches a bound."""
+    time and iterations; and per solve whether the condensed plan touches a bound."""
     mpcs = {f: [MPC(plant, th, formulation=f, **kw) for th in thetas] for f in FORMULATIONS}
     size = len(x0s) * STEPS
     out = {f: (np.empty(size), np.empty(size), np.empty(size, np.int64)) for f in FORMULATIONS}
@@ -88,7 +88,7 @@ def _solve_pass(
     finally:
         if gc_was_enabled:
             gc.enable()
-    return {**out, "saturated": (saturated,)}
+    return out, saturated
 
 
 def bench_solve(
@@ -116,7 +116,9 @@ def bench_solve(
     """
     plant = plant or plant_by_name()
     thetas, x0s = _episodes(plant, n, n_theta, seed, x0_scale)
-    passes = [_solve_pass(plant, thetas, x0s, mpc_kwargs or {}) for _ in range(repeats)]
+    passes, saturated = zip(
+        *(_solve_pass(plant, thetas, x0s, mpc_kwargs or {}) for _ in range(repeats)), strict=True
+    )
     out: dict[str, Any] = {"solves_per_formulation": len(x0s) * STEPS, "repeats": repeats}
     for f in FORMULATIONS:
         wall = np.stack([p[f][0] for p in passes])
@@ -135,7 +137,7 @@ def bench_solve(
             "iterations_max": int(np.max(iters)),
         }
     out["ratio_median"] = out["sparse"]["median_us"] / out["condensed"]["median_us"]
-    out["condensed_plan_saturated_fraction"] = float(passes[0]["saturated"][0].mean())
+    out["condensed_plan_saturated_fraction"] = float(saturated[0].mean())
     out["x0_scale"] = x0_scale
     return out
 

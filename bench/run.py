@@ -195,16 +195,15 @@ def section_graph(raw: dict[str, Any], quick: bool) -> list[Figure]:
     isolate()
     r = bench_graph.run(30 if quick else 60)
     raw["graph"] = r
-    rows = [
-        ("graph ticks/s, one process", "graph_single", "pingpong_single", (">=", 1000.0)),
-        ("graph ticks/s, events executor", "graph_events", "pingpong_events", None),
-        ("graph ticks/s, --processes", "graph_processes", "pingpong_single", None),
+    rows = [  # figure, its key, the executor of its ping-pong baseline, target
+        ("graph ticks/s, one process", "graph_single", "single", (">=", 1000.0)),
+        ("graph ticks/s, events executor", "graph_events", "events", None),
+        ("graph ticks/s, --processes", "graph_processes", "single", None),
     ]
+    baseline = "bare rclpy ping-pong, {} executor"
     out = [
-        Figure(
-            name, r[key], "/s", r[base], f"bare rclpy ping-pong, {base[9:]} executor", True, target
-        )
-        for name, key, base, target in rows
+        Figure(name, r[key], "/s", r[f"pingpong_{ex}"], baseline.format(ex), True, target)
+        for name, key, ex, target in rows
     ]
     out.append(Figure("direct simulation steps/s", r["direct"], "/s", higher_is_better=True))
     return out

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,18 @@ MESSAGE_TYPES = (
     "LearnerStatus",
 )
 SERVICE_TYPES = ("Compare", "Answer", "ResetEpisode")
+
+
+@contextmanager
+def owned(executor: Executor) -> Iterator[Executor]:
+    """Yield `executor`; afterwards destroy every node added to it and shut it down."""
+    try:
+        yield executor
+    finally:
+        for node in list(executor.get_nodes()):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
 
 
 def spin_until(executor: Executor, done: Callable[[], bool], timeout: float = 20.0) -> None:

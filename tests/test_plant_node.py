@@ -110,3 +110,4 @@ def test_realtime_holds_the_input_and_counts_missed_controls(ros_context, execut
     spin_until(executor, lambda: probe.episodes)
     assert probe.episodes[0].missed_controls == 4
     assert list(probe.episodes[0].theta_versions) == [0, 0, 0, 0]  # no control: zero input held
+    np.testing.assert_array_equal(probe.episodes[0].u, np.zeros(8))

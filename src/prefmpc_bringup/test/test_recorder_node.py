@@ -25,7 +25,7 @@ from prefmpc_bringup.recorder_node import Recorder
 from prefmpc_bringup.typestore import message_class, prefmpc_typestore, rosbags_type
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
 from prefmpc_msgs.srv import ResetEpisode
-from ros_helpers import fill, spin_until, to_rosbags
+from ros_helpers import fill, owned, spin_until, to_rosbags
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
@@ -53,19 +53,13 @@ def test_message_class_finds_messages_and_service_parts():
 
 @pytest.fixture(params=["single", "events"])
 def any_executor(request, ros_context):
-    """Both executors the graph runs on (graph_run uses the EventsExecutor in one process)."""
+    """Both executors a one-process graph can run on (`prefmpc run --executor`)."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
     kind = {"single": SingleThreadedExecutor, "events": EventsExecutor}[request.param]
-    executor = kind(context=ros_context)
-    try:
+    with owned(kind(context=ros_context)) as executor:
         yield executor
-    finally:
-        for node in list(executor.get_nodes()):
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
 
 
 def test_records_topics_latched_theta_and_service_events(ros_context, any_executor, tmp_path):

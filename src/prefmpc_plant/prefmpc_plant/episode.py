@@ -36,9 +36,6 @@ class EpisodeRunner:
         self.episode_id = 0
         self.step = 0
         self.horizon = 0
-        self.x = np.zeros(plant.nx)
-        self.held_u = np.zeros(plant.nu)
-        self.held_version = 0
         self.missed = 0
         self.total_steps = 0
         self.purpose = ""
@@ -50,6 +47,11 @@ class EpisodeRunner:
     def active(self) -> bool:
         """True while the episode still needs inputs."""
         return self.episode_id > 0 and self.step < self.horizon
+
+    @property
+    def x(self) -> np.ndarray:
+        """The current state x_step (a view into `states`)."""
+        return self.states[self.step]
 
     @property
     def sim_time(self) -> float:
@@ -81,9 +83,6 @@ class EpisodeRunner:
         self.episode_id = episode_id
         self.step = 0
         self.horizon = horizon or self.default_horizon
-        self.x = x0.copy()
-        self.held_u = np.zeros(self.plant.nu)
-        self.held_version = 0
         self.missed = 0
         self.purpose = purpose
         self.states = np.empty((self.horizon + 1, self.plant.nx))
@@ -106,16 +105,18 @@ class EpisodeRunner:
         if not self.active:
             raise EpisodeError("no active episode")
         u = self.check_input(u)
-        self.x = self.plant.step(self.x, u)
-        self.inputs[self.step] = u
-        self.versions[self.step] = theta_version
-        self.held_u, self.held_version = u, theta_version
-        self.step += 1
-        self.states[self.step] = self.x
+        t = self.step
+        self.inputs[t] = u
+        self.versions[t] = theta_version
+        self.states[t + 1] = self.plant.step(self.states[t], u)
+        self.step = t + 1
         self.total_steps += 1
         return self.x
 
     def advance_holding(self) -> np.ndarray:
-        """Realtime mode with no input for this step: hold the last one and count a miss."""
+        """Realtime mode with no input for this step: hold the last one (zero input, version 0,
+        at the first step) and count a miss."""
         self.missed += 1
-        return self.advance(self.held_u, self.held_version)
+        if self.step == 0:
+            return self.advance(np.zeros(self.plant.nu))
+        return self.advance(self.inputs[self.step - 1], int(self.versions[self.step - 1]))
