@@ -193,7 +193,7 @@ def section_graph(raw: dict[str, Any], quick: bool) -> list[Figure]:
     from prefmpc_bringup.isolation import isolate
 
     isolate()
-    r = bench_graph.run(30 if quick else 60)
+    r = bench_graph.run(60)  # a shorter run weighs the fixed start-up costs more; no --quick
     raw["graph"] = r
     rows = [  # figure, its key, the executor of its ping-pong baseline, target
         ("graph ticks/s, one process", "graph_single", "single", (">=", 1000.0)),
