@@ -6,6 +6,9 @@ Sections (``--only`` takes a comma-separated subset, in this order):
 * ``mpc``: MPC solve wall time, condensed (OSQP + exact active-set step) vs the sparse OSQP
   formulation, from `bench_mpc.bench_solve`.
 * ``loop``: closed-loop steps/s, condensed vs sparse (`bench_mpc.bench_closed_loop`).
+* ``batch``: closed-loop steps/s of the batched exact simulator (`prefmpc_mpc.batch`, B = 200
+  and 2000 states, three thetas) vs MPC + simulate, and the machine's limit
+  (`bench_batch.bench_batch`).
 * ``train``: one training at 40 and 300 labels, jitted vs the numpy baseline
   (`bench_learner.bench_training`).
 * ``iteration``: one AL iteration per strategy (`bench_learner.bench_iteration`).
@@ -35,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_mpc
 from timing import Figure, blas_info, table, timed
 
-SECTIONS = ("mpc", "loop", "train", "iteration", "seed", "seeds", "graph")
+SECTIONS = ("mpc", "loop", "batch", "train", "iteration", "seed", "seeds", "graph")
 
 
 def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
@@ -82,6 +85,14 @@ def section_loop(raw: dict[str, Any], quick: bool) -> list[Figure]:
             target=(">=", 15000),
         )
     ]
+
+
+def section_batch(raw: dict[str, Any], quick: bool) -> list[Figure]:
+    import bench_batch
+
+    r = bench_batch.bench_batch(quick=quick)
+    raw["batch"] = r
+    return bench_batch.figures(r)
 
 
 def section_train(raw: dict[str, Any], quick: bool) -> list[Figure]:

@@ -1,14 +1,19 @@
-"""Closed-loop trajectories: the `Trajectory` record and `simulate`, its only producer here."""
+"""Closed-loop trajectories: the `Trajectory` record, `simulate` (one closed loop, any
+controller) and `simulate_batch` (many closed loops of one theta, the batched exact MPC)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-__all__ = ["Trajectory", "simulate"]
+if TYPE_CHECKING:  # the batch (and OSQP, for its fallback) loads with simulate_batch only
+    from prefmpc_mpc.batch import BatchRollout
+    from prefmpc_mpc.theta import Theta
+
+__all__ = ["BatchTrajectories", "Trajectory", "simulate", "simulate_batch"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,3 +83,60 @@ def simulate(
         u[i] = controller(x[i])
         x[i + 1] = plant.step(x[i], u[i])
     return Trajectory(x=x, u=u, controller=name, theta_version=theta_version)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchTrajectories:
+    """Trajectories of :func:`simulate_batch`, in the order of its initial states; iterates and
+    indexes like the list ``trajectories``.
+
+    Attributes:
+        trajectories: one `Trajectory` per initial state.
+        fallback: (B,) bool, the member was simulated by the per-step MPC (OSQP + active-set
+            polish) because the batch could not certify one of its ticks.
+        rollout: the `prefmpc_mpc.batch.BatchRollout` behind them (iteration statistics).
+    """
+
+    trajectories: list[Trajectory]
+    fallback: np.ndarray
+    rollout: BatchRollout
+
+    @property
+    def n_fallback(self) -> int:
+        """Members simulated by the per-step MPC."""
+        return int(np.count_nonzero(self.fallback))
+
+    def __len__(self) -> int:
+        return len(self.trajectories)
+
+    def __iter__(self) -> Iterator[Trajectory]:
+        return iter(self.trajectories)
+
+    def __getitem__(self, i: int) -> Trajectory:
+        return self.trajectories[i]
+
+
+def simulate_batch(
+    plant: Any,
+    theta: Theta,
+    x0s: np.ndarray,
+    n_steps: int = 30,
+    *,
+    horizon: int = 30,
+    name: str = "",
+    theta_version: int = -1,
+) -> BatchTrajectories:
+    """The closed loops of the MPC with objective ``theta`` from every row of ``x0s`` (B, nx),
+    ``n_steps`` each, solved together by `prefmpc_mpc.batch.BatchMPC` (one exact box QP per
+    member and tick); equal to ``simulate(plant, MPC(plant, theta, horizon), x0)`` per row to
+    round-off wherever both certify their QPs. Members the batch cannot certify are simulated
+    by that per-step path (``fallback``).
+    """
+    from prefmpc_mpc.batch import BatchMPC
+
+    rollout = BatchMPC(plant, theta, horizon).rollout(x0s, n_steps)
+    trajectories = [
+        Trajectory(x=x, u=u, controller=name, theta_version=theta_version)
+        for x, u in zip(rollout.x, rollout.u, strict=True)
+    ]
+    return BatchTrajectories(trajectories, rollout.fallback.copy(), rollout)
