@@ -13,15 +13,11 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from prefmpc_learner.al_loop import (
-    ALConfig,
-    ALLoop,
-    SimulateRequest,
-    drive,
-    make_problem,
-    run_direct,
-)
+from prefmpc_learner.al_loop import ALLoop
+from prefmpc_learner.direct import BatchSimulator, run_direct
+from prefmpc_learner.loop_io import LabelRequest
 from prefmpc_learner.preference import PreferenceFunction
+from prefmpc_learner.problem import ALConfig, make_problem
 from prefmpc_learner.surrogate import Layout, PreferenceSurrogate, features, params_to_weights
 from prefmpc_learner.trajectory import simulate
 from prefmpc_mpc.mpc import MPC
@@ -118,49 +114,64 @@ def bench_training() -> dict[str, float]:
     return out
 
 
-def _answer(loop, request, plant, mpc, oracle, cache) -> None:
-    """Answer one request of ``loop`` (as `drive` does, one request only)."""
-    if isinstance(request, SimulateRequest):
-        for task in request.tasks:
-            traj = cache.get(task.key)
-            if traj is None:
-                mpc.set_theta(task.theta)
-                traj = simulate(plant, mpc, task.x0, task.n_steps, name=task.key[0])
-                cache[task.key] = traj
-            loop.tell_trajectory(task.key, traj)
-    else:
-        for task in request.tasks:
-            label = oracle(loop.trajectory(task.first), loop.trajectory(task.second))
-            loop.tell_label(task.pair_id, label)
+ITERATION_RUNS = (
+    ("paper", "random", {}),
+    ("paper", "pool", {}),
+    ("paper", "qs", {}),
+    ("prefmpc", "random", {}),
+    ("prefmpc", "pool", {}),
+    ("prefmpc", "qs", {}),
+    ("prefmpc", "pool", {"acquisition": "bald"}),
+    ("prefmpc", "qs", {"qs_x0": "uncertain"}),
+)
 
 
-def bench_iteration(strategies=("random", "pool", "qs")) -> dict[str, float]:
-    """Wall time of one AL iteration (k = 1) per strategy at the paper's sizes, real MPC.
+def bench_iteration(runs=ITERATION_RUNS) -> dict[str, float]:
+    """Wall time of one AL iteration (label in to next query ready) per recipe and strategy.
 
-    Measured from theta^0 recorded to theta^1 recorded: selection (acquisition / farthest
-    point), the new trajectories (2 for QS), the label, two trainings and the 20 evaluation
-    episodes. D^0 and pool trajectories are cached as in a real run; code is compiled.
+    Measured on the core at the paper's sizes with the experiment's batched simulator, from
+    the label of iteration k = 1 told to the first request of iteration 2: retraining (the
+    paper's two fits, or prefmpc's cross-validated certified fit), the evaluation episodes,
+    the stability check and the next selection (with its simulations for QS). D^0 and pool
+    trajectories are cached as in a real run; code is compiled by a first pass.
     """
     plant = oscillating_masses()
-    cfg = ALConfig(iterations=1)
-    problem = make_problem(cfg, plant, np.random.default_rng(0))
-    mpc = MPC(plant, problem.controllers["c0"], horizon=cfg.horizon)
     oracle = PreferenceFunction(plant.C)
-    shared: dict = {}  # C^0 trajectories only: learned ids repeat across the timed loops
     out: dict[str, float] = {}
-    for strategy in strategies:
+    for recipe, strategy, options in runs:
+        cfg = ALConfig(iterations=3, recipe=recipe, **options)
+        problem = make_problem(cfg, plant, np.random.default_rng(0))
+        simulator = BatchSimulator(plant, cfg.horizon)
+        cache: dict = {}
         times = []
         for rep in range(3):
-            cache = dict(shared)
+            cache = {k: v for k, v in cache.items() if k[0].startswith("c")}  # C^0 only
             loop = ALLoop(problem, strategy, cfg, np.random.default_rng(rep))
-            while not loop.history:
-                _answer(loop, loop.next_request(), plant, mpc, oracle, cache)
-            shared.update({k: v for k, v in cache.items() if k[0].startswith("c")})
+            while len(loop.history) < 2 or not isinstance(loop.next_request(), LabelRequest):
+                _answer(loop, simulator, oracle, cache)
             t0 = time.perf_counter()
-            drive(loop, plant, mpc, oracle, cache)
+            _answer(loop, simulator, oracle, cache)  # the label: retrain, evaluate, select
+            while not isinstance(loop.next_request(), LabelRequest):
+                _answer(loop, simulator, oracle, cache)
             times.append(time.perf_counter() - t0)
-        out[f"iteration_{strategy}"] = statistics.median(times)
+        extra = "".join(f" {v}" for v in options.values())
+        out[f"iteration_{recipe}_{strategy}{extra}"] = statistics.median(times)
     return out
+
+
+def _answer(loop, simulator, oracle, cache) -> None:
+    """Answer the current request of ``loop`` (as `drive` does, one request only)."""
+    request = loop.next_request()
+    if isinstance(request, LabelRequest):
+        for task in request.tasks:
+            loop.tell_label(task.pair_id, oracle(loop.trajectory(task.first),
+                                                 loop.trajectory(task.second)))  # fmt: skip
+        return
+    missing = [t for t in request.tasks if t.key not in cache]
+    if missing:
+        cache.update(simulator(missing))
+    for task in request.tasks:
+        loop.tell_trajectory(task.key, cache[task.key])
 
 
 def bench_seed() -> dict[str, float]:

@@ -14,7 +14,8 @@ from rosbags.highlevel import AnyReader
 
 from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
 from prefmpc_bringup.typestore import rosbags_type
-from prefmpc_learner.al_loop import ALConfig, run_direct
+from prefmpc_learner.direct import run_direct
+from prefmpc_learner.problem import ALConfig
 from prefmpc_plant.model import oscillating_masses
 
 SIZES = {"iterations": 2, "n_pool": 12, "n_initial": 5, "n_eval": 3, "n_controllers": 4}
@@ -32,8 +33,10 @@ GRAPH_TOPICS = {
 }
 
 
-def settings(tmp_path, strategy: str) -> RunSettings:
-    return RunSettings(out=tmp_path, overrides={"learner": {**SIZES, "strategy": strategy}})
+def settings(tmp_path, strategy: str, **learner) -> RunSettings:
+    return RunSettings(
+        out=tmp_path, overrides={"learner": {**SIZES, "strategy": strategy, **learner}}
+    )
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +47,8 @@ def pool_run(tmp_path_factory):
     return out, summary
 
 
-def direct(strategy: str):
-    config = ALConfig(**{k: v for k, v in SIZES.items()}, strategies=(strategy,))
+def direct(strategy: str, **options):
+    config = ALConfig(**SIZES, **options, strategies=(strategy,))
     return run_direct(config, oscillating_masses())[strategy]
 
 
@@ -63,10 +66,25 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
     assert summary["counts"]["reruns"] == 0
 
 
-@pytest.mark.parametrize("strategy", ["qs", "random"])
-def test_other_strategies_through_the_graph_equal_the_direct_simulation(tmp_path, strategy):
-    summary = run_in_process(settings(tmp_path, strategy), lambda status: None)
-    assert_same_run(summary, direct(strategy))
+@pytest.mark.parametrize(
+    ("strategy", "options"),
+    [
+        ("qs", {}),
+        ("random", {}),
+        ("pool", {"recipe": "prefmpc"}),
+        ("qs", {"recipe": "prefmpc"}),
+        ("random", {"recipe": "prefmpc"}),
+        ("pool", {"recipe": "prefmpc", "acquisition": "bald"}),
+        ("qs", {"recipe": "prefmpc", "qs_x0": "uncertain"}),
+    ],
+)
+def test_every_recipe_and_strategy_through_the_graph_equals_the_direct_simulation(
+    tmp_path, strategy, options
+):
+    summary = run_in_process(settings(tmp_path, strategy, **options), lambda status: None)
+    assert_same_run(summary, direct(strategy, **options))
+    assert summary["config"]["recipe"] == options.get("recipe", "paper")
+    assert all(h["stability"]["spectral_radius"] >= 0.0 for h in summary["history"])
 
 
 def test_graph_in_separate_processes_completes_the_same_run(tmp_path, pool_run):

@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 from rclpy.parameter import Parameter
 
-from prefmpc_learner.al_loop import ALConfig, run_direct
+from prefmpc_learner.direct import run_direct
 from prefmpc_learner.learner_node import LearnerNode
 from prefmpc_learner.oracle_node import OracleNode
+from prefmpc_learner.problem import ALConfig
 from prefmpc_mpc.mpc_node import MPCNode
 from prefmpc_plant.model import oscillating_masses
 from prefmpc_plant.plant_node import PlantNode

@@ -5,245 +5,75 @@
 `LabelRequest` (preferences of trajectory pairs), and the driver answers with
 `tell_trajectory` / `tell_label`, in any order and as results arrive; when every item of the
 current request is answered the loop runs on (training happens inside) up to its next
-request. `next_request()` returns None once the loop is done. `run_direct` drives loops with
-`simulate` and a `PreferenceFunction`; a ROS node drives the same loop through the graph.
+request. `next_request()` returns None once the loop is done. `prefmpc_learner.direct` drives
+loops without ROS; the learner node drives the same loop through the graph.
 
 Identifiers: a trajectory is keyed by (controller_id, state_id). C^0 controllers are "c0",
 "c1", ...; the states of D^0 then of the pool are "x0", "x1", ...; evaluation states "e0", ...;
-a theta learned by loop ``name`` at iteration k from a random / warm start is
-"<name>/k<k>/random" / "<name>/k<k>/warm"; a query-synthesis state is "<name>/x<k>". Keys are
-unique within a `Problem`, so a driver may cache trajectories by key across loops.
+a theta learned by loop ``name`` at iteration k is "<name>/k<k>/<start>" with start "random" or
+"warm" (paper recipe) or "fit" (prefmpc recipe); a query-synthesis state is "<name>/x<k>"
+(candidate states of ``qs_x0="uncertain"``: "<name>/x<k>c<j>"). Keys are unique within a
+`Problem`, so a driver may cache trajectories by key across loops.
 
 Documented choices:
-- theta^0 is trained once from a random start on D^0 and evaluated (history entry 0).
-- Each iteration k >= 1 trains twice (random start; warm start from theta^{k-1}'s parameters)
-  and keeps the candidate with the smaller MAX settling time on the evaluation states; ties
-  go to the smaller mean settling time, then to the warm start.
-- Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs; the
-  random controller is drawn uniformly from C^{k-1} minus theta^{k-1} itself (a pair of
-  identical trajectories carries no information); the pair is (T_i random controller,
-  T_j MPC theta^{k-1}); the kept theta^k joins the controller pool.
-- "full" labels D^0 and the whole pool and trains once (history entry 0 only).
+- theta^0 is trained on D^0 (paper: from a random start) and evaluated (history entry 0).
+- Paper recipe: each iteration k >= 1 trains twice (random start; warm start from
+  theta^{k-1}'s parameters) and keeps the candidate with the smaller MAX settling time on the
+  evaluation states; ties go to the smaller mean settling time, then to the warm start.
+  prefmpc recipe: one certified fit (`prefmpc_learner.recipes.fit_prefmpc`); the evaluation
+  states are simulated for the record only.
+- Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs
+  ("farthest"), uniformly in X0 ("uniform"), or ("uncertain") the (state, opponent) of largest
+  acquisition among ``qs_x0_candidates`` uniform states and every controller of C^{k-1} but
+  theta^{k-1}. Otherwise the opponent is drawn uniformly from C^{k-1} minus theta^{k-1} (a pair
+  of identical trajectories carries no information); the pair is (T_i opponent, T_j MPC
+  theta^{k-1}); the kept theta^k joins the controller pool.
+- "full" labels D^0 and the whole pool and is learned like iteration 0 and 1 of the others:
+  paper, a random start and a warm start from D^0's theta^0, the better on the evaluation
+  states kept; prefmpc, one certified fit (history entry 0 only).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
-from scipy.special import expit
 
 from prefmpc_learner.distances import distance_matrix, trajectory_matrix
-from prefmpc_learner.metrics import EPS, max_abs_u, settling_time
-from prefmpc_learner.preference import PreferenceFunction
+from prefmpc_learner.loop_io import (
+    ALResult,
+    IterationRecord,
+    LabelRequest,
+    LabelTask,
+    SimTask,
+    SimulateRequest,
+)
+from prefmpc_learner.metrics import max_abs_u, settling_time
+from prefmpc_learner.problem import ALConfig, Problem, TrajKey
+from prefmpc_learner.recipes import Candidate, fit_paper, fit_prefmpc
 from prefmpc_learner.strategies import (
     STRATEGIES,
+    bald,
     farthest_point,
-    random_diagonal_theta,
     select_pool,
     select_random,
 )
-from prefmpc_learner.surrogate import PreferenceSurrogate, features
-from prefmpc_learner.trajectory import Trajectory, simulate
+from prefmpc_learner.surrogate import features
+from prefmpc_learner.trajectory import Trajectory
+from prefmpc_mpc.stability import check_theta
 from prefmpc_mpc.theta import Theta
 
-__all__ = [
-    "ALConfig",
-    "ALLoop",
-    "ALResult",
-    "IterationRecord",
-    "LabelRequest",
-    "LabelTask",
-    "Problem",
-    "SimTask",
-    "SimulateRequest",
-    "TrajKey",
-    "drive",
-    "make_problem",
-    "run_direct",
-    "split_generators",
-]
-
-TrajKey = tuple[str, str]
-"""(controller_id, state_id) of a trajectory."""
-
-
-@dataclass(frozen=True)
-class ALConfig:
-    """Sizes and settings of one AL experiment (defaults: the paper's Section 4)."""
-
-    n_controllers: int = 10
-    n_initial: int = 20
-    n_pool: int = 280
-    n_eval: int = 10
-    iterations: int = 20
-    n_k: int = 1
-    horizon: int = 30
-    n_steps: int = 30
-    diversity: str = "Dp+d"
-    strategies: tuple[str, ...] = STRATEGIES
-    seed: int = 0
-    eps: float = EPS
-    c0_log10_range: tuple[float, float] = (-2.0, 2.0)
-    qs_candidates: int = 4096
-    diagonal: bool = False
-    reg: float = 1e-4
-    adam_steps: int = 1000
-    lr: float = 1e-3
-    lbfgs_maxiter: int = 500
-
-    def surrogate(self) -> PreferenceSurrogate:
-        """A fresh, unfitted surrogate with this configuration's training settings."""
-        return PreferenceSurrogate(
-            diagonal=self.diagonal,
-            reg=self.reg,
-            adam_steps=self.adam_steps,
-            lr=self.lr,
-            lbfgs_maxiter=self.lbfgs_maxiter,
-        )
-
-
-@dataclass(frozen=True, eq=False)
-class Problem:
-    """Data shared by every strategy of one seed: C^0, states, D^0, pool, evaluation states."""
-
-    controllers: dict[str, Theta]
-    states: dict[str, np.ndarray]
-    initial_pairs: tuple[tuple[TrajKey, TrajKey], ...]
-    pool_pairs: tuple[tuple[TrajKey, TrajKey], ...]
-    eval_states: tuple[str, ...]
-    C: np.ndarray
-    x0_min: np.ndarray
-    x0_max: np.ndarray
-    nx: int
-    nu: int
-
-
-def make_problem(config: ALConfig, plant: Any, rng: np.random.Generator) -> Problem:
-    """Draw C^0, the D^0 and pool pairs and the evaluation states (Section 4).
-
-    C^0: `random_diagonal_theta` (log-uniform diagonals over ``config.c0_log10_range``).
-    D^0 then pool: one state uniform in X0 per pair (``plant.sample_x0``) and two distinct
-    controllers of C^0 uniformly. Evaluation states: uniform in X0. Four independent child
-    generators of ``rng`` (controllers, states, pair controllers, evaluation states), so that
-    e.g. a larger pool leaves C^0 and the evaluation states unchanged.
-    """
-    g_ctrl, g_state, g_pair, g_eval = rng.spawn(4)
-    controllers = {
-        f"c{i}": random_diagonal_theta(plant.nx, plant.nu, g_ctrl, config.c0_log10_range)
-        for i in range(config.n_controllers)
-    }
-    n_pairs = config.n_initial + config.n_pool
-    x0 = plant.sample_x0(g_state, n_pairs)
-    states = {f"x{i}": np.asarray(x0[i], dtype=float) for i in range(n_pairs)}
-    pairs = []
-    for i in range(n_pairs):
-        a, b = g_pair.choice(config.n_controllers, size=2, replace=False)
-        pairs.append(((f"c{a}", f"x{i}"), (f"c{b}", f"x{i}")))
-    xe = plant.sample_x0(g_eval, config.n_eval)
-    eval_ids = tuple(f"e{i}" for i in range(config.n_eval))
-    states.update({s: np.asarray(xe[i], dtype=float) for i, s in enumerate(eval_ids)})
-    return Problem(
-        controllers=controllers,
-        states=states,
-        initial_pairs=tuple(pairs[: config.n_initial]),
-        pool_pairs=tuple(pairs[config.n_initial :]),
-        eval_states=eval_ids,
-        C=np.asarray(plant.C, dtype=float),
-        x0_min=np.asarray(plant.x0_min, dtype=float),
-        x0_max=np.asarray(plant.x0_max, dtype=float),
-        nx=int(plant.nx),
-        nu=int(plant.nu),
-    )
-
-
-@dataclass(frozen=True, eq=False)
-class SimTask:
-    """Simulate ``n_steps`` from ``x0`` under the MPC with ``theta``; answer under ``key``."""
-
-    key: TrajKey
-    theta: Theta
-    x0: np.ndarray
-    theta_version: int
-    n_steps: int
-
-
-@dataclass(frozen=True, eq=False)
-class SimulateRequest:
-    tasks: tuple[SimTask, ...]
-
-
-@dataclass(frozen=True)
-class LabelTask:
-    """Label Pi(first, second): 1 if trajectory ``first`` is preferred."""
-
-    pair_id: int
-    first: TrajKey
-    second: TrajKey
-
-
-@dataclass(frozen=True)
-class LabelRequest:
-    tasks: tuple[LabelTask, ...]
-
-
-@dataclass(frozen=True, eq=False)
-class IterationRecord:
-    """One AL iteration's outcome (iteration 0: theta^0 trained on the initial dataset)."""
-
-    iteration: int
-    n_labels: int
-    loss: float
-    pair_ids: tuple[int, ...]
-    eval_settling: np.ndarray
-    eval_max_u: np.ndarray
-    theta: Theta
-    controller_id: str
-    start: str
-    candidate_max_settling: dict[str, int]
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly form."""
-        return {
-            "iteration": self.iteration,
-            "n_labels": self.n_labels,
-            "loss": self.loss,
-            "pair_ids": list(self.pair_ids),
-            "eval_settling": self.eval_settling.tolist(),
-            "eval_max_u": self.eval_max_u.tolist(),
-            "theta": self.theta.to_dict(),
-            "controller_id": self.controller_id,
-            "start": self.start,
-            "candidate_max_settling": dict(self.candidate_max_settling),
-        }
-
-
-@dataclass(eq=False)
-class ALResult:
-    """History and dataset of one finished loop."""
-
-    name: str
-    strategy: str
-    history: list[IterationRecord]
-    pairs: list[tuple[TrajKey, TrajKey]]
-    labels: dict[int, float]
-    controllers: dict[str, Theta] = field(default_factory=dict)
-
-    @property
-    def final(self) -> IterationRecord:
-        return self.history[-1]
+__all__ = ["ALLoop"]
 
 
 class ALLoop:
     """One AL run of ``strategy`` ("random", "pool", "qs", "full") on a `Problem` (ask/tell).
 
     Args:
-        problem: shared data (`make_problem`).
+        problem: shared data (`prefmpc_learner.problem.make_problem`).
         strategy: one of `STRATEGIES`.
-        config: sizes and training settings (``iterations``, ``n_k``, ``diversity``, ...).
-        rng: this loop's generator (random picks, QS candidates, training initializations).
+        config: sizes, recipe and training settings (``iterations``, ``n_k``, ``diversity``...).
+        rng: this loop's generator (random picks, QS states, initializations, bootstrap).
         name: prefix of this loop's identifiers (default: the strategy name).
     """
 
@@ -272,8 +102,8 @@ class ALLoop:
         self._feats: dict[TrajKey, np.ndarray] = {}
         self._wanted: set = set()
         self._pending: SimulateRequest | LabelRequest | None = None
-        self._params: np.ndarray | None = None
-        self._weights: np.ndarray | None = None
+        self._current: Candidate | None = None
+        self._new_ids: list[int] = []
         self._geometry: tuple[dict[TrajKey, int], np.ndarray] | None = None
         self._script_iter: Iterator = self._script()
         self._advance()
@@ -365,15 +195,23 @@ class ALLoop:
         self.pairs.extend(pairs)
         return list(range(start, len(self.pairs)))
 
-    def _train(self, warm: bool):
+    def _dataset(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ids = sorted(self.labels)
         fT = np.stack([self._feats[self.pairs[i][0]] for i in ids])
         fS = np.stack([self._feats[self.pairs[i][1]] for i in ids])
-        y = np.array([self.labels[i] for i in ids])
-        model = self.config.surrogate()
-        if warm:
-            return model.fit(fT, fS, y, init=self._params, nu=self.problem.nu)
-        return model.fit(fT, fS, y, key=self._rng, nu=self.problem.nu)
+        return fT, fS, np.array([self.labels[i] for i in ids])
+
+    def _candidates(self, k: int) -> dict[str, Candidate]:
+        """The fits of iteration k, by start name."""
+        fT, fS, y = self._dataset()
+        cfg, problem = self.config, self.problem
+        if cfg.recipe == "prefmpc":
+            return {"fit": fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._rng)}
+        out = {"random": fit_paper(cfg, fT, fS, y, problem.nu, warm=None, rng=self._rng)}
+        if self._current is not None:
+            out["warm"] = fit_paper(cfg, fT, fS, y, problem.nu, warm=self._current.params,
+                                    rng=self._rng)  # fmt: skip
+        return out
 
     def _evaluate(self, cid: str) -> tuple[np.ndarray, np.ndarray]:
         trajs = [self._trajs[(cid, s)] for s in self.problem.eval_states]
@@ -381,13 +219,12 @@ class ALLoop:
         return kappa, np.atleast_1d(max_abs_u(trajs))
 
     def _learn(self, k: int, new_ids: list[int]) -> Iterator:
-        """Train the candidates of iteration k, evaluate them, keep the best, record."""
-        starts = ("random",) if k == 0 else ("random", "warm")
-        models = {}
-        for start in starts:
+        """Fit the candidates of iteration k, evaluate them, keep one, record."""
+        models = self._candidates(k)
+        starts = tuple(models)
+        for start, model in models.items():
             cid = f"{self.name}/k{k}/{start}"
-            models[start] = self._train(warm=start == "warm")
-            self.controllers[cid] = models[start].theta_
+            self.controllers[cid] = model.theta
             self._versions[cid] = k
         yield from self._simulate(
             [(f"{self.name}/k{k}/{s}", e) for s in starts for e in self.problem.eval_states]
@@ -396,25 +233,26 @@ class ALLoop:
         for order, start in enumerate(reversed(starts)):  # warm first: wins full ties
             kappa, umax = self._evaluate(f"{self.name}/k{k}/{start}")
             scores[start] = (int(kappa.max()), float(kappa.mean()), order, kappa, umax)
-        best = min(scores, key=lambda s: scores[s][:3])
+        best = min(scores, key=lambda s: scores[s][:3])  # the only one under prefmpc
         for start in starts:  # only the kept candidate stays in the controller pool C^k
             if start != best:
                 del self.controllers[f"{self.name}/k{k}/{start}"]
-        model = models[best]
-        self._params = model.params_
-        self._weights = model.weights_
+        model = self._current = models[best]
+        check = check_theta(self.problem, model.theta, self.config.horizon)
         self.history.append(
             IterationRecord(
                 iteration=k,
                 n_labels=len(self.labels),
-                loss=float(model.loss_),
+                loss=float(model.loss),
                 pair_ids=tuple(new_ids),
                 eval_settling=scores[best][3],
                 eval_max_u=scores[best][4],
-                theta=model.theta_,
+                theta=model.theta,
                 controller_id=f"{self.name}/k{k}/{best}",
                 start=best,
                 candidate_max_settling={s: scores[s][0] for s in starts},
+                fit=dict(model.fit),
+                stability=check.as_dict(),
             )
         )
 
@@ -427,148 +265,88 @@ class ALLoop:
             self._geometry = index, distance_matrix(F)
         return self._geometry
 
+    def _z(self, pairs: list[tuple[TrajKey, TrajKey]]) -> np.ndarray:
+        """z = sigma(T2) - sigma(T1) of ``pairs``: (nc,) under the fit, (E, nc) under the
+        ensemble when the acquisition is BALD."""
+        model = self._current
+        G = np.stack([self._feats[b] - self._feats[a] for a, b in pairs])
+        if self.config.acquisition == "bald" and model.ensemble is not None:
+            return model.ensemble @ G.T
+        return G @ model.weights
+
     def _select(self, k: int, pool_ids: list[int]) -> list[int]:
         cfg = self.config
         if self.strategy == "random":
             picks = select_random(len(pool_ids), cfg.n_k, self._rng)
+        elif cfg.acquisition == "bald":
+            info = bald(self._z([self.pairs[i] for i in pool_ids]))
+            picks = np.argsort(-info, kind="stable")[: cfg.n_k]
         else:
             index, D = self._pool_geometry()
             rows = lambda ids: np.array(  # noqa: E731
                 [[index[self.pairs[i][0]], index[self.pairs[i][1]]] for i in ids], dtype=int
             ).reshape(-1, 2)
-            cand = [self.pairs[i] for i in pool_ids]
-            fT = np.stack([self._feats[a] for a, _ in cand])
-            fS = np.stack([self._feats[b] for _, b in cand])
-            w = self._weights
-            prob = expit(fS @ w - fT @ w)  # eq:prob
+            z = self._z([self.pairs[i] for i in pool_ids])
             picks = select_pool(
-                prob, D, rows(pool_ids), rows(sorted(self.labels)), cfg.n_k, cfg.diversity
+                z, D, rows(pool_ids), rows(sorted(self.labels)), cfg.n_k, cfg.diversity
             )
         chosen = [pool_ids[int(j)] for j in picks]
         for i in chosen:
             pool_ids.remove(i)
         return chosen
 
-    def _synthesize(self, k: int) -> list[int]:
-        """Query synthesis (alg:queryAL): a new state, a random pool controller vs theta^{k-1}."""
-        x_data = np.stack([self.states[self.pairs[i][0][1]] for i in sorted(self.labels)])
-        sid = f"{self.name}/x{k}"
-        self.states[sid] = farthest_point(
-            x_data,
-            self.problem.x0_min,
-            self.problem.x0_max,
-            self._rng,
-            self.config.qs_candidates,
-        )
+    def _synthesize(self, k: int) -> Iterator[SimulateRequest]:
+        """Query synthesis (alg:queryAL): a new state, an opponent vs theta^{k-1}; yields the
+        simulations it needs and leaves the new pair's id in ``self._new_ids``."""
+        cfg, problem = self.config, self.problem
         current = self.history[-1].controller_id
         choices = [c for c in self.controllers if c != current]
+        sid = f"{self.name}/x{k}"
+        if cfg.qs_x0 == "uncertain":
+            sids = [f"{sid}c{j}" for j in range(cfg.qs_x0_candidates)]
+            xs = problem.x0_min + self._rng.random((len(sids), problem.nx)) * (
+                problem.x0_max - problem.x0_min
+            )
+            self.states.update({s: x for s, x in zip(sids, xs, strict=True)})
+            yield from self._simulate([(c, s) for s in sids for c in (*choices, current)])
+            pairs = [((c, s), (current, s)) for s in sids for c in choices]
+            z = self._z(pairs)
+            score = bald(z) if z.ndim == 2 else -np.abs(z)
+            self._new_ids = self._add_pairs([pairs[int(np.argmax(score))]])
+            return
+        if cfg.qs_x0 == "uniform":
+            x0 = problem.x0_min + self._rng.random(problem.nx) * (problem.x0_max - problem.x0_min)
+        else:
+            x_data = np.stack([self.states[self.pairs[i][0][1]] for i in sorted(self.labels)])
+            x0 = farthest_point(
+                x_data, problem.x0_min, problem.x0_max, self._rng, cfg.qs_candidates
+            )
+        self.states[sid] = x0
         other = choices[int(self._rng.integers(len(choices)))]
-        return self._add_pairs([((other, sid), (current, sid))])
+        self._new_ids = self._add_pairs([((other, sid), (current, sid))])
+        yield from self._simulate([key for i in self._new_ids for key in self.pairs[i]])
 
     def _script(self) -> Iterator[SimulateRequest | LabelRequest]:
         problem, cfg = self.problem, self.config
         initial = list(problem.initial_pairs)
-        if self.strategy == "full":
-            initial += list(problem.pool_pairs)
         labeled = self._add_pairs(initial)
-        pool_ids = [] if self.strategy in ("qs", "full") else self._add_pairs(problem.pool_pairs)
+        pool_ids = [] if self.strategy == "qs" else self._add_pairs(problem.pool_pairs)
         yield from self._simulate([key for pair in self.pairs for key in pair])
         yield from self._label(labeled)
-        yield from self._learn(0, labeled)
         if self.strategy == "full":
+            if cfg.recipe == "paper":  # theta^0 of D^0: the warm start of full's second fit
+                self._current = self._candidates(0)["random"]
+            yield from self._label(pool_ids)
+            yield from self._learn(0, labeled + pool_ids)
             return
+        yield from self._learn(0, labeled)
         for k in range(1, cfg.iterations + 1):
             if self.strategy == "qs":
-                new_ids = self._synthesize(k)
-                yield from self._simulate([key for i in new_ids for key in self.pairs[i]])
+                yield from self._synthesize(k)
+                new_ids = self._new_ids
             else:
                 if not pool_ids:
                     return
                 new_ids = self._select(k, pool_ids)
             yield from self._label(new_ids)
             yield from self._learn(k, new_ids)
-
-
-def drive(
-    loop: ALLoop,
-    plant: Any,
-    controller: Any,
-    oracle: PreferenceFunction,
-    cache: dict[TrajKey, Trajectory] | None = None,
-) -> ALResult:
-    """Run ``loop`` to the end with `simulate` and ``oracle``; ``controller`` needs set_theta.
-
-    Trajectories are cached by key in ``cache`` (shared across loops of one `Problem`).
-    """
-    cache = {} if cache is None else cache
-    while (request := loop.next_request()) is not None:
-        if isinstance(request, SimulateRequest):
-            current = None
-            for task in sorted(request.tasks, key=lambda t: t.key):
-                traj = cache.get(task.key)
-                if traj is None:
-                    if current != task.key[0]:
-                        controller.set_theta(task.theta)
-                        current = task.key[0]
-                    traj = simulate(
-                        plant,
-                        controller,
-                        task.x0,
-                        task.n_steps,
-                        name=task.key[0],
-                        theta_version=task.theta_version,
-                    )
-                    cache[task.key] = traj
-                loop.tell_trajectory(task.key, traj)
-        else:
-            for task in request.tasks:
-                label = oracle.compare(loop.trajectory(task.first), loop.trajectory(task.second))
-                loop.tell_label(task.pair_id, label)
-    return loop.result()
-
-
-def split_generators(
-    config: ALConfig, plant: Any, rng: np.random.Generator
-) -> tuple[Problem, dict[str, np.random.Generator]]:
-    """The `Problem` of a run and one generator per strategy of `STRATEGIES` (by position).
-
-    Every driver (`run_direct`, the learner node) derives its loops this way, so the same seed
-    gives the same problem and the same loop whatever drives it.
-    """
-    g_problem, g_loops = rng.spawn(2)
-    loop_rngs = dict(zip(STRATEGIES, g_loops.spawn(len(STRATEGIES)), strict=True))
-    return make_problem(config, plant, g_problem), loop_rngs
-
-
-def run_direct(
-    config: ALConfig,
-    plant: Any,
-    rng: np.random.Generator | None = None,
-    *,
-    controller: Any = None,
-    oracle: PreferenceFunction | None = None,
-) -> dict[str, ALResult]:
-    """Run every strategy of ``config.strategies`` on one shared `Problem`, without ROS.
-
-    Args:
-        config: experiment sizes and settings.
-        plant: a `prefmpc_plant.model.LinearPlant`-like object.
-        rng: generator of the whole run (default ``default_rng(config.seed)``); split into the
-            problem's generator and one child per strategy of `STRATEGIES` (by position), so a
-            strategy's numbers do not depend on which other strategies run.
-        controller: state feedback with ``set_theta``/``reset`` (default: the project's MPC
-            with ``config.horizon``).
-        oracle: labeller (default: the paper's Pi_kappa with ``config.eps``).
-    """
-    rng = np.random.default_rng(config.seed) if rng is None else rng
-    problem, loop_rngs = split_generators(config, plant, rng)
-    if controller is None:
-        from prefmpc_mpc.mpc import MPC
-
-        controller = MPC(plant, next(iter(problem.controllers.values())), horizon=config.horizon)
-    oracle = PreferenceFunction(problem.C, config.eps) if oracle is None else oracle
-    cache: dict[TrajKey, Trajectory] = {}
-    return {
-        s: drive(ALLoop(problem, s, config, loop_rngs[s]), plant, controller, oracle, cache)
-        for s in config.strategies
-    }

@@ -1,10 +1,10 @@
 """Trajectory and pair distances, diversity, uncertainty and the acquisition function.
 
 Equations: d (eq:euclidean_traj_dist), d_p (eq:distance_pair), D_p^k (eq:diversity),
-U (eq:uncertainty), a = U * D^k (eq:acquisition). Vectorized form: every trajectory is
-flattened once to v = (x_0..x_N, u_0..u_{N-1}) so that d(T1, T2) = ||v1 - v2||^2; the matrix of
-d between all trajectories is computed once, and pairs are (n, 2) integer arrays of rows of
-that matrix, so a whole pool's acquisition is a few array operations.
+U (eq:uncertainty), a = U * D^k (eq:acquisition; compared as log a). Vectorized form: every
+trajectory is flattened once to v = (x_0..x_N, u_0..u_{N-1}) so that d(T1, T2) = ||v1 - v2||^2;
+the matrix of d between all trajectories is computed once, and pairs are (n, 2) integer arrays
+of rows of that matrix, so a whole pool's acquisition is a few array operations.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.special import expit, log_expit
 
 from prefmpc_learner.trajectory import Trajectory
 
@@ -22,6 +23,7 @@ __all__ = [
     "distance_matrix",
     "diversity",
     "intra_pair_distance",
+    "log_uncertainty",
     "pair_distance",
     "pair_distance_matrix",
     "trajectory_distance",
@@ -110,9 +112,18 @@ def intra_pair_distance(D: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return D[pairs[:, 0], pairs[:, 1]]
 
 
-def uncertainty(prob) -> np.ndarray:
-    """U(P) = 0.5 - |P_pi(T1, T2) - 0.5| (eq:uncertainty)."""
-    return 0.5 - np.abs(np.asarray(prob, dtype=float) - 0.5)
+def uncertainty(z) -> np.ndarray:
+    """U(P) = 0.5 - |P_pi(T1, T2) - 0.5| (eq:uncertainty) from z = sigma(T2) - sigma(T1).
+
+    Computed as expit(-|z|), the same number without the cancellation that makes the literal
+    form exactly 0 once |z| > ~37 (then every such pair ties at U = 0 whatever its diversity).
+    """
+    return expit(-np.abs(np.asarray(z, dtype=float)))
+
+
+def log_uncertainty(z) -> np.ndarray:
+    """log U(P) = log expit(-|z|), finite for every finite z."""
+    return log_expit(-np.abs(np.asarray(z, dtype=float)))
 
 
 def combine_diversity(Dp, d, variant: str = "Dp+d") -> np.ndarray:
@@ -132,6 +143,11 @@ def combine_diversity(Dp, d, variant: str = "Dp+d") -> np.ndarray:
     raise ValueError(f"unknown diversity variant {variant!r}; choose from {DIVERSITY_VARIANTS}")
 
 
-def acquisition(prob, Dp, d, variant: str = "Dp+d") -> np.ndarray:
-    """a(P) = U(P) D^k(P) (eq:acquisition)."""
-    return uncertainty(prob) * combine_diversity(Dp, d, variant)
+def acquisition(z, Dp, d, variant: str = "Dp+d") -> np.ndarray:
+    """log a(P) = log U(P) + log D^k(P) (eq:acquisition), from z = sigma(T2) - sigma(T1).
+
+    The log keeps the ordering of U * D^k while U itself would underflow (U ~ e^-|z|); a pair
+    with D^k = 0 gets -inf.
+    """
+    with np.errstate(divide="ignore"):
+        return log_uncertainty(z) + np.log(combine_diversity(Dp, d, variant))

@@ -16,7 +16,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
     parser.add_argument("--out", required=True, help="output directory (created)")
     parser.add_argument(
-        "--seeds", default="0-9", help='seeds: "0-9" (inclusive), "0,3,5", "2" or a mix'
+        "--seeds", default="0-19", help='seeds: "0-19" (inclusive), "0,3,5", "2" or a mix'
+    )
+    parser.add_argument(
+        "--recipes",
+        default="paper,prefmpc",
+        help="comma list of paper (the paper's Section 4 recipe) and prefmpc (certified fit, "
+        "label-only choices, stabilizing theta); every strategy runs under each",
     )
     parser.add_argument("--iterations", type=int, default=20, help="AL iterations")
     parser.add_argument(
@@ -30,6 +36,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help='D^k variants of pool, e.g. "Dp+d,Dp,d,Dp*d,1": one pool run each, named '
         '"pool" (Dp+d) and "pool[<variant>]"',
     )
+    parser.add_argument(
+        "--flip-probs",
+        default="0",
+        help="label noise levels: the oracle flips each label with this probability; every run "
+        'is made at each level, e.g. "0,0.1"',
+    )
+    parser.add_argument(
+        "--beta",
+        type=float,
+        default=None,
+        help="Bradley-Terry noise: P(first preferred) = sigmoid(beta * settling-time difference)",
+    )
+    parser.add_argument(
+        "--acquisition", default="ud", help="pool score: ud (U x D^k) or bald (prefmpc only)"
+    )
+    parser.add_argument(
+        "--qs-x0",
+        default="farthest",
+        help="query-synthesis state: farthest (eq:greedy_dist), uniform, uncertain (prefmpc)",
+    )
+    parser.add_argument("--terminal", default="dare", help="prefmpc terminal cost: dare or learned")
     parser.add_argument(
         "--diagonal",
         action="store_true",
@@ -57,16 +84,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the experiment, write DIR/results.json, DIR/tables.md and the figures."""
-    from prefmpc_learner import experiment as ex
-    from prefmpc_learner.al_loop import ALConfig
+    from prefmpc_learner import experiment_config as ex
     from prefmpc_learner.distances import DIVERSITY_VARIANTS
+    from prefmpc_learner.experiment import run_experiment
+    from prefmpc_learner.problem import RECIPES, ALConfig
     from prefmpc_learner.strategies import STRATEGIES
 
     try:
         config = ex.ExperimentConfig(
             seeds=ex.parse_seeds(args.seeds),
+            recipes=ex.parse_list(args.recipes, RECIPES, "recipes"),
             strategies=ex.parse_list(args.strategies, STRATEGIES, "strategies"),
             diversity=ex.parse_list(args.diversity, DIVERSITY_VARIANTS, "diversity variants"),
+            flip_probs=ex.parse_floats(args.flip_probs, "flip probabilities"),
+            beta=args.beta,
             n_test=args.test_states,
             plant=args.plant,
             al=ALConfig(
@@ -81,6 +112,10 @@ def main(args: argparse.Namespace) -> int:
                 diagonal=args.diagonal,
                 adam_steps=args.adam_steps,
                 lbfgs_maxiter=args.lbfgs_maxiter,
+                recipe="prefmpc",  # the options below are prefmpc's; see ExperimentConfig
+                acquisition=args.acquisition,
+                qs_x0=args.qs_x0,
+                terminal=args.terminal,
             ),
         )
         if args.jobs is not None and args.jobs < 1:
@@ -92,7 +127,7 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
         return 2
-    doc = ex.run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out)
+    doc = run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out)
     t = doc["timing"]
     print(
         f"wrote {args.out}/results.json, tables.md and figures: {len(config.seeds)} seeds, "

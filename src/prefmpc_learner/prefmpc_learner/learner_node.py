@@ -32,17 +32,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future
 
-from prefmpc_learner.al_loop import (
-    ALConfig,
-    ALLoop,
-    IterationRecord,
-    SimTask,
-    SimulateRequest,
-    split_generators,
-)
+from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.durable_log import DurableLog
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
+from prefmpc_learner.loop_io import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
+from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPES, ALConfig, split_generators
 from prefmpc_learner.strategies import STRATEGIES
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
@@ -82,6 +77,8 @@ def summary_dict(
             "eval_mean_settling": float(np.mean(final.eval_settling)),
             "eval_max_settling": int(np.max(final.eval_settling)),
             "eval_max_u": final.eval_max_u.tolist(),
+            "stability": dict(final.stability),
+            "unstable_thetas": sum(not h.stability["stable"] for h in history),
         },
         "history": [record.as_dict() for record in history],
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
@@ -117,6 +114,11 @@ class LearnerNode(GraphNode):
             n_pool=p("n_pool", 280, _int("unlabelled pool pairs")).value,
             n_eval=p("n_eval", 10, _int("evaluation states", 1)).value,
             n_steps=p("n_steps", 30, _int("steps of every episode", 1)).value,
+            recipe=p("recipe", ALConfig.recipe, text(f"how theta is learned: {RECIPES}")).value,
+            acquisition=p(
+                "acquisition", ALConfig.acquisition, text(f"pool score: {ACQUISITIONS}")
+            ).value,
+            qs_x0=p("qs_x0", ALConfig.qs_x0, text(f"query-synthesis state: {QS_X0}")).value,
             strategies=(self.strategy,),
         )
         model = p("model", DEFAULT_PLANT, text("plant model (for X0 and C)")).value

@@ -1,4 +1,5 @@
-"""``tables.md`` of the experiment: Tables 1-2 of the paper and summary tables, in Markdown.
+"""``tables.md`` of the experiment: the headline, Tables 1-2 of the paper, paired differences and
+the labels needed to reach a target, in Markdown (tables by ``tabulate``).
 
 Every cell is "mean ± h" over seeds, h the 95% confidence half-width t_{0.975,n-1} s/sqrt(n);
 with one seed the header says "n=1, no CI" and cells show the value alone; a cell computed
@@ -9,11 +10,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from tabulate import tabulate
+
 __all__ = ["fmt", "tables_markdown"]
 
 
-def fmt(stat: dict[str, Any], digits: int = 2, n_all: int | None = None) -> str:
-    """One cell from a `prefmpc_learner.experiment.ci95` dict."""
+def fmt(stat: dict[str, Any] | None, digits: int = 2, n_all: int | None = None) -> str:
+    """One cell from a `prefmpc_learner.experiment_stats.ci95` dict."""
     if stat is None or stat.get("mean") is None:
         return "n/a"
     text = f"{stat['mean']:.{digits}f}"
@@ -24,37 +27,31 @@ def fmt(stat: dict[str, Any], digits: int = 2, n_all: int | None = None) -> str:
     return text
 
 
-def _labels(name: str, ctrl: dict[str, Any]) -> str:
-    n = ctrl.get("n_labels")
-    return f"{name} (D^{n})" if n is not None else name
+def _table(headers: list[str], rows: list[list[Any]]) -> list[str]:
+    return [tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True), ""]
 
 
-def _comparison_table(
-    controllers: dict[str, Any], names: list[str], n_seeds: int, n_test: int
-) -> list[str]:
-    full = controllers.get("full")
-    lines = [
-        "| model | Avg | Max | Min | equal settling (of "
-        f"{n_test}) | preferred over full | test mean settling | test max settling |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
+def _comparison(controllers, meta, names, full, n) -> list[str]:
+    rows = []
     for name in names:
         c = controllers[name]
-        eq = fmt(c["equal_settling"], 1, n_seeds)
-        pref = fmt(c["preferred_over_full"], 2, n_seeds)
-        lines.append(
-            f"| {_labels(name, c)} | {fmt(c['u_learned_avg'], 2, n_seeds)} | "
-            f"{fmt(c['u_learned_max'], 2, n_seeds)} | {fmt(c['u_learned_min'], 2, n_seeds)} "
-            f"| {eq} | {pref} | {fmt(c['test_mean_settling'], 2, n_seeds)} | "
-            f"{fmt(c['test_max_settling'], 1, n_seeds)} |"
-        )
-        lines.append(
-            f"| {_labels('full', full)} vs {name} | {fmt(c['u_full_avg'], 2, n_seeds)} | "
-            f"{fmt(c['u_full_max'], 2, n_seeds)} | {fmt(c['u_full_min'], 2, n_seeds)} | "
-            f"{eq} | — | {fmt(full['test_mean_settling'], 2, n_seeds)} | "
-            f"{fmt(full['test_max_settling'], 1, n_seeds)} |"
-        )
-    return lines
+        eq = fmt(c["equal_settling"], 1, n)
+        rows.append([name, fmt(c["u_learned_avg"], 2, n), fmt(c["u_learned_max"], 2, n),
+                     fmt(c["u_learned_min"], 2, n), eq, fmt(c["preferred_and_equal"], 1, n),
+                     fmt(c["preferred_over_full"], 2, n), fmt(c["test_mean_settling"], 2, n),
+                     fmt(c["test_max_settling"], 1, n)])  # fmt: skip
+        f = controllers[full]
+        rows.append([f"{full} vs {name}", fmt(c["u_full_avg"], 2, n), fmt(c["u_full_max"], 2, n),
+                     fmt(c["u_full_min"], 2, n), eq, "—", "—", fmt(f["test_mean_settling"], 2, n),
+                     fmt(f["test_max_settling"], 1, n)])  # fmt: skip
+    headers = ["model", "Avg", "Max", "Min", "equal settling", "preferred & equal",
+               "preferred over full", "test mean settling", "test max settling"]  # fmt: skip
+    return _table(headers, rows)
+
+
+def _labels(ctrl: dict[str, Any]) -> str:
+    n = ctrl.get("n_labels")
+    return "—" if n is None else str(n)
 
 
 def tables_markdown(doc: dict[str, Any]) -> str:
@@ -63,87 +60,86 @@ def tables_markdown(doc: dict[str, Any]) -> str:
     al = cfg["al"]
     summary = doc["summary"]
     controllers = summary["controllers"]
-    n_seeds = len(cfg["seeds"])
+    n = len(cfg["seeds"])
     n_test = cfg["n_test"]
-    seeds = cfg["seeds"]
-    ci_note = (
-        "n=1, no CI"
-        if n_seeds == 1
-        else f"mean ± 95% CI half-width over n={n_seeds} seeds (Student t, n-1 dof)"
-    )
+    meta = next(iter(doc["seeds"].values()))["strategies"]
+    runs = cfg["runs"]
+    ci_note = "n=1, no CI" if n == 1 else f"mean ± 95% CI half-width over n={n} seeds"
     out = [
         "# prefmpc experiment",
         "",
-        f"Seeds {seeds[0]}..{seeds[-1]} ({n_seeds}); plant {cfg['plant']}; "
-        f"|C^0| = {al['n_controllers']}, |D^0| = {al['n_initial']}, pool {al['n_pool']}, "
-        f"{al['iterations']} AL iterations of {al['n_k']} label(s); MPC horizon "
-        f"{al['horizon']}, N = {al['n_steps']} steps, eps = {al['eps']}; "
-        f"theta {'diagonal' if al['diagonal'] else 'full matrices'}; "
-        f"{al['n_eval']} evaluation states, {n_test} test states.",
+        f"Seeds {cfg['seeds'][0]}..{cfg['seeds'][-1]} ({n}); plant {cfg['plant']}; recipes "
+        f"{', '.join(cfg['recipes'])}; |C^0| = {al['n_controllers']}, |D^0| = {al['n_initial']}, "
+        f"pool {al['n_pool']}, {al['iterations']} AL iterations of {al['n_k']} label(s); MPC "
+        f"horizon {al['horizon']}, N = {al['n_steps']} steps, eps = {al['eps']}; acquisition "
+        f"{al['acquisition']}, QS state {al['qs_x0']}; {al['n_eval']} evaluation states, "
+        f"{n_test} test states; label noise: flip {cfg['flip_probs']}, beta {cfg['beta']}.",
         "",
-        f"Cells: {ci_note}.",
+        f"Cells: {ci_note}. Settling times in steps on the {n_test} held-out test states "
+        f"(N = {al['n_steps']}: does not settle). unsettled: test trajectories that never "
+        f"settle, summed over seeds (of {n_test * n}); unstable: published thetas whose "
+        "unconstrained MPC has spectral radius >= 1, summed over seeds.",
         "",
-        'Avg/Max/Min: max_i ||u_i||_inf over the test states where the model and "full" have '
-        "the same settling time, divided by the mean of full's value over those states (so "
-        "full's Avg is 1.00). Preferred over full: fraction of the test states with "
-        "Pi_kappa(model, full) = 1. D^n: the model was trained on n labels.",
+        "## Every controller",
         "",
     ]
-    if "full" not in controllers or controllers["full"]["test_mean_settling"]["n"] == 0:
-        out += ['("full" was not run: no comparison tables.)', ""]
-    else:
-        pools = [n for n in controllers if n == "pool" or n.startswith("pool[")]
-        sections = [
-            ('Table 1: pool-based AL vs "full"', pools),
-            ('Table 2: query-synthesis AL vs "full"', [n for n in controllers if n == "qs"]),
-            (
-                'Table 3 (not in the paper): random sampling and the best C^0 vs "full"',
-                [n for n in controllers if n in ("random", "best_c0")],
-            ),
-        ]
-        for title, names in sections:
-            out += [f"## {title}", ""]
-            if names:
-                out += _comparison_table(controllers, names, n_seeds, n_test)
-            else:
-                out.append("(not run)")
-            out.append("")
-    out += [
-        "## Summary: every controller",
-        "",
-        "Settling times in steps (N = a trajectory that does not settle). eval: the "
-        f"{al['n_eval']} evaluation states (final theta); test: the {n_test} test states.",
-        "",
-        "| controller | labels | test mean settling | test max settling | test mean max\\|u\\| | "
-        "eval mean settling | eval max settling | preferred over full |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for name, c in controllers.items():
-        labels = c.get("n_labels")
-        out.append(
-            f"| {name} | {labels if labels is not None else '—'} | "
-            f"{fmt(c['test_mean_settling'], 2, n_seeds)} | "
-            f"{fmt(c['test_max_settling'], 1, n_seeds)} | "
-            f"{fmt(c['test_mean_max_u'], 3, n_seeds)} | "
-            f"{fmt(c['eval_mean_settling'], 2, n_seeds)} | "
-            f"{fmt(c['eval_max_settling'], 1, n_seeds)} | "
-            f"{fmt(c['preferred_over_full'], 2, n_seeds)} |"
+    rows = []
+    for name in [*runs, "best_c0"]:
+        c = controllers[name]
+        rows.append([name, _labels(c), fmt(c["test_mean_settling"], 2, n),
+                     fmt(c["test_max_settling"], 1, n), c["test_unsettled_total"],
+                     c.get("unstable_thetas_total", "—"), fmt(c["test_mean_max_u"], 3, n),
+                     fmt(c["eval_mean_settling"], 2, n)])  # fmt: skip
+    out += _table(["controller", "labels", "test mean settling", "test max settling",
+                   "unsettled", "unstable", "test mean max\\|u\\|", "eval mean settling"],
+                  rows)  # fmt: skip
+    references = (("random sampling", "paired_vs_random"), ("the best C^0", "paired_vs_best_c0"))
+    for title, key in references:
+        paired = summary.get(key) or {}
+        if not paired:
+            continue
+        out += [f"## Paired differences against {title} (controller minus it, per seed)", "",
+                "Negative = settles faster. A CI entirely below 0 is a difference at the 5% level.",
+                ""]  # fmt: skip
+        out += _table(["controller", "test mean settling", "test max settling"],
+                      [[name, fmt(p["test_mean_settling"], 2, n), fmt(p["test_max_settling"], 1, n)]
+                       for name, p in paired.items()])  # fmt: skip
+    targets = summary.get("labels_to_target") or {}
+    if targets:
+        out += ["## Labels needed to reach a target (test mean settling <= target)", "",
+                "Per seed the smallest number of labels at which theta^k reaches the target; "
+                "reached: seeds that reach it within the budget; labels: mean ± CI over those.",
+                ""]  # fmt: skip
+        rows = []
+        for name, t in targets.items():
+            row = [name]
+            for key in ("best_c0", "full"):
+                r = t.get(key)
+                row += ["—", "—"] if r is None else [f"{r['reached']}/{r['of']}", fmt(r, 1)]
+            rows.append(row)
+        out += _table(["run", "reached best C^0", "labels", "reached full", "labels"], rows)
+    fulls = [r for r in runs if meta[r]["strategy"] == "full"]
+    for full in fulls:
+        group = (meta[full]["recipe"], meta[full]["flip_prob"])
+        mates = [r for r in runs if (meta[r]["recipe"], meta[r]["flip_prob"]) == group]
+        pools = [r for r in mates if meta[r]["strategy"] == "pool"]
+        qs = [r for r in mates if meta[r]["strategy"] == "qs"]
+        others = [r for r in mates if meta[r]["strategy"] == "random"]
+        sections = (
+            ("Table 1: pool-based AL", pools),
+            ("Table 2: query-synthesis AL", qs),
+            ("Table 3 (not in the paper): random sampling", others),
         )
-    paired = summary.get("paired_vs_random") or {}
-    if paired:
-        out += [
-            "",
-            "## Paired differences against random sampling (controller minus random, per seed)",
-            "",
-            "Negative = settles faster than random. A CI that excludes 0 is a difference at "
-            "the 5% level.",
-            "",
-            "| controller | test mean settling | test max settling |",
-            "| --- | --- | --- |",
-        ]
-        for name, p in paired.items():
-            out.append(
-                f"| {name} | {fmt(p['test_mean_settling'], 2, n_seeds)} | "
-                f"{fmt(p['test_max_settling'], 1, n_seeds)} |"
-            )
-    return "\n".join(out) + "\n"
+        for title, names in sections:
+            if names:
+                out += [f"## {title} vs {full}", ""]
+                out += _comparison(controllers, meta, names, full, n)
+    out += [
+        "Avg/Max/Min: max_i ||u_i||_inf over the test states where the model and full have the "
+        "same settling time, divided by the mean of full's value over all test states. "
+        "preferred & equal: of those states, how many prefer the model (the paper's '35 of "
+        "these'). Preferred over full: fraction of the test states with Pi_kappa(model, full) "
+        "= 1.",
+        "",
+    ]
+    return "\n".join(out)

@@ -8,12 +8,14 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from scipy.special import expit, xlogy
 
 from prefmpc_learner.distances import acquisition, intra_pair_distance, pair_distance_matrix
 from prefmpc_mpc.theta import Theta
 
 __all__ = [
     "STRATEGIES",
+    "bald",
     "farthest_point",
     "random_diagonal_theta",
     "select_pool",
@@ -43,7 +45,7 @@ def select_random(n_candidates: int, n_k: int, rng: np.random.Generator) -> np.n
 
 
 def select_pool(
-    prob: np.ndarray,
+    z: np.ndarray,
     D: np.ndarray,
     candidates: np.ndarray,
     labeled: np.ndarray,
@@ -53,7 +55,8 @@ def select_pool(
     """Pool-based selection (alg:poolAL): top ``n_k`` candidates by a = U * D^k (eq:acquisition).
 
     Args:
-        prob: P_pi(T1, T2) of each candidate under the current surrogate, shape (nc,).
+        z: sigma(T2) - sigma(T1) of each candidate under the current surrogate, shape (nc,)
+            (P_pi(T1, T2) = expit(z), eq:prob).
         D: matrix of d (eq:euclidean_traj_dist) between trajectories; pairs index its rows.
         candidates: (nc, 2) trajectory rows of the unlabeled pairs.
         labeled: (nl, 2) trajectory rows of the labeled pairs (nl >= 1).
@@ -73,12 +76,30 @@ def select_pool(
     available = np.ones(candidates.shape[0], dtype=bool)
     picked: list[int] = []
     for _ in range(min(n_k, candidates.shape[0])):
-        a = np.where(available, acquisition(prob, Dp, d, variant), -np.inf)
-        i = int(np.argmax(a))
+        a = acquisition(z, Dp, d, variant)
+        free = np.flatnonzero(available)
+        i = int(free[np.argmax(a[free])])
         picked.append(i)
         available[i] = False
         Dp = np.minimum(Dp, pair_distance_matrix(D, candidates, candidates[i : i + 1])[:, 0])
     return np.array(picked, dtype=int)
+
+
+def bald(Z: np.ndarray) -> np.ndarray:
+    """Expected information gain of each candidate's label about theta (BALD, Houlsby et al.
+    2011): H(mean_e p_e) - mean_e H(p_e), with p_e = expit(z_e) under posterior sample e.
+
+    ``Z`` (E, nc): z = sigma(T2) - sigma(T1) of every candidate under every sample. Entropies
+    are taken from z directly (stable for any |z|). Returns (nc,) values in [0, log 2].
+    """
+    Z = np.asarray(Z, dtype=float)
+    p = expit(Z)
+    mean_p = p.mean(axis=0)
+    # H(expit(z)) = softplus(z) - z expit(z), without log(0)
+    h_each = (np.logaddexp(0.0, Z) - Z * p).mean(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h_mean = -(xlogy(mean_p, mean_p) + xlogy(1.0 - mean_p, 1.0 - mean_p))
+    return np.maximum(h_mean - h_each, 0.0)
 
 
 def farthest_point(

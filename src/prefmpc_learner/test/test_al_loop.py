@@ -1,18 +1,13 @@
-"""Tests of prefmpc_learner.al_loop (ask/tell loop and run_direct)."""
+"""Tests of prefmpc_learner.al_loop (the ask/tell loop) and prefmpc_learner.direct."""
 
 import numpy as np
 import pytest
 
-from prefmpc_learner.al_loop import (
-    ALConfig,
-    ALLoop,
-    LabelRequest,
-    SimulateRequest,
-    drive,
-    make_problem,
-    run_direct,
-)
+from prefmpc_learner.al_loop import ALLoop
+from prefmpc_learner.direct import StepSimulator, drive, run_direct
+from prefmpc_learner.loop_io import LabelRequest, SimulateRequest
 from prefmpc_learner.preference import PreferenceFunction
+from prefmpc_learner.problem import ALConfig, make_problem
 from prefmpc_mpc.mpc import MPC
 from prefmpc_plant.model import oscillating_masses
 
@@ -57,6 +52,7 @@ def test_run_direct_is_reproducible_and_complete(plant):
         assert all(h.eval_settling.shape == (3,) for h in hist)
         assert all(h.start in ("random", "warm") for h in hist)
     assert [h.n_labels for h in a["full"].history] == [14]
+    assert a["full"].final.start in ("random", "warm")  # full gets the same two fits
     # pool and random pick distinct pool pairs (ids 6.. are the pool)
     for name in ("random", "pool"):
         picked = [i for h in a[name].history[1:] for i in h.pair_ids]
@@ -103,7 +99,47 @@ def test_ask_tell_protocol(plant):
     assert isinstance(req, SimulateRequest)
     assert {t.key for t in req.tasks} == {("pool/k0/random", e) for e in problem.eval_states}
     assert all(t.theta_version == 0 for t in req.tasks)
-    res = drive(loop, plant, mpc, PreferenceFunction(plant.C))
+    res = drive(loop, StepSimulator(plant, mpc), PreferenceFunction(plant.C))
     assert loop.done
     assert loop.next_request() is None
     assert len(res.history) == SMALL.iterations + 1
+
+
+PREFMPC = ALConfig(**{**SMALL.__dict__, "recipe": "prefmpc", "rho_grid": (1e-3, 1e-1)})
+
+
+def test_prefmpc_recipe_is_certified_stable_and_label_only(plant):
+    a = run_direct(PREFMPC, plant)
+    for name, res in a.items():
+        for h in res.history:
+            assert h.start == "fit"
+            assert h.fit["recipe"] == "prefmpc"
+            assert h.fit["worst_rel_gap"] <= 1e-6
+            assert h.fit["rho"] in PREFMPC.rho_grid
+            assert h.stability["stable"], (name, h.iteration, h.stability)
+            assert h.stability["spectral_radius"] < 1.0
+    # label-only: other evaluation states change what is reported, never what is learned
+    other = ALConfig(**{**PREFMPC.__dict__, "n_eval": 5})
+    b = run_direct(other, plant)
+    for name in a:
+        assert [h.theta for h in a[name].history] == [h.theta for h in b[name].history]
+        assert [h.pair_ids for h in a[name].history] == [h.pair_ids for h in b[name].history]
+
+
+def test_prefmpc_bald_and_uncertain_synthesis(plant):
+    options = {"acquisition": "bald", "qs_x0": "uncertain", "ensemble": 4, "qs_x0_candidates": 3}
+    cfg = ALConfig(**{**PREFMPC.__dict__, **options, "strategies": ("pool", "qs")})
+    a = run_direct(cfg, plant)
+    assert len(a["pool"].history) == cfg.iterations + 1
+    qs = a["qs"]
+    states = {qs.pairs[i][0][1] for h in qs.history[1:] for i in h.pair_ids}
+    assert all(s.startswith("qs/x") and "c" in s.split("/x")[1] for s in states)
+    b = run_direct(cfg, plant)
+    assert [h.theta for h in a["qs"].history] == [h.theta for h in b["qs"].history]
+
+
+def test_paper_recipe_rejects_posterior_options():
+    with pytest.raises(ValueError, match="posterior"):
+        ALConfig(acquisition="bald")
+    with pytest.raises(ValueError, match="recipe"):
+        ALConfig(recipe="nope")

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.special import expit
 
 from prefmpc_learner.distances import (
     DIVERSITY_VARIANTS,
@@ -10,6 +11,7 @@ from prefmpc_learner.distances import (
     distance_matrix,
     diversity,
     intra_pair_distance,
+    log_uncertainty,
     pair_distance,
     pair_distance_matrix,
     trajectory_distance,
@@ -72,12 +74,20 @@ def test_pair_matrix_diversity_intra_match_scalar_versions():
     assert np.all(np.isinf(diversity(D, cand, np.empty((0, 2)))))
 
 
-def test_uncertainty():
-    np.testing.assert_allclose(uncertainty([0.5, 0.0, 1.0, 0.8, 0.3]), [0.5, 0, 0, 0.2, 0.3])
+def test_uncertainty_is_the_stable_form_of_eq_uncertainty():
+    z = np.array([0.0, -2.0, 1.5, 30.0])
+    literal = 0.5 - np.abs(expit(z) - 0.5)
+    np.testing.assert_allclose(uncertainty(z), literal, rtol=1e-12, atol=1e-15)
+    # the literal form is exactly 0 beyond |z| ~ 37; the stable form keeps the ordering
+    far = np.array([40.0, 60.0, -80.0])
+    assert np.all(0.5 - np.abs(expit(far) - 0.5) == 0.0)
+    assert np.all(uncertainty(far) > 0.0)
+    np.testing.assert_allclose(log_uncertainty(far), -np.abs(far), rtol=1e-12)
+    assert np.argsort(-log_uncertainty(far)).tolist() == [0, 1, 2]
 
 
-def test_acquisition_variants():
-    p = np.array([0.5, 0.9])
+def test_acquisition_variants_in_the_log_domain():
+    z = np.array([0.0, np.log(9.0)])  # P = 0.5 and 0.9
     Dp = np.array([2.0, 3.0])
     d = np.array([1.0, 4.0])
     U = np.array([0.5, 0.1])
@@ -85,6 +95,10 @@ def test_acquisition_variants():
     assert set(expected) == set(DIVERSITY_VARIANTS)
     for variant, Dk in expected.items():
         np.testing.assert_allclose(combine_diversity(Dp, d, variant), Dk)
-        np.testing.assert_allclose(acquisition(p, Dp, d, variant), U * Dk)
+        np.testing.assert_allclose(acquisition(z, Dp, d, variant), np.log(U * Dk))
+    # where U underflows, D^k still orders the pairs
+    far = np.array([100.0, 100.0])
+    assert np.argmax(acquisition(far, Dp, d, "Dp+d")) == 1
+    assert acquisition(np.zeros(1), np.zeros(1), np.zeros(1), "Dp+d")[0] == -np.inf
     with pytest.raises(ValueError, match="unknown"):
         combine_diversity(Dp, d, "bogus")

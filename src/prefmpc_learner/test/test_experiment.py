@@ -9,16 +9,26 @@ import numpy as np
 import pytest
 from scipy.stats import t
 
-from prefmpc_learner import experiment as ex
 from prefmpc_learner import experiment_cli
-from prefmpc_learner.al_loop import ALConfig, run_direct
+from prefmpc_learner import experiment_config as ex
+from prefmpc_learner.direct import BatchSimulator, run_direct
+from prefmpc_learner.experiment_seed import run_seed
+from prefmpc_learner.experiment_stats import ci95, compare_to_full
+from prefmpc_learner.problem import ALConfig
 from prefmpc_plant.model import oscillating_masses
 
 TINY = [
     "--seeds", "0-1", "--iterations", "2", "--pool-size", "20", "--initial-size", "6",
     "--eval-states", "3", "--test-states", "10", "--controllers", "5", "--horizon", "30",
     "--adam-steps", "100", "--lbfgs-maxiter", "100", "--diversity", "Dp+d,Dp", "--no-progress",
+    "--flip-probs", "0,0.2",
 ]  # fmt: skip
+RUNS = [
+    f"{recipe}/{s}{noise}"
+    for noise in ("", "@flip0.2")
+    for recipe in ("paper", "prefmpc")
+    for s in ("random", "pool", "pool[Dp]", "qs", "full")
+]
 
 
 def _run(args):
@@ -51,40 +61,46 @@ def test_outputs_exist_and_are_valid(runs):
     import matplotlib.image as mpimg
 
     out = runs["a"]
-    for name in ("fig1_settling.png", "fig2_diversity.png"):
+    for name in ("fig1_settling.png", "fig2_diversity.png", "fig3_labels.png"):
         img = mpimg.imread(out / name)
         assert img.ndim == 3
         assert img.shape[0] > 100
         assert img.shape[1] > 100
     tables = (out / "tables.md").read_text()
-    assert "## Table 1" in tables
-    assert "## Table 2" in tables
-    assert "| pool (D^8) |" in tables
-    assert "| pool[Dp] (D^8) |" in tables
-    assert "| qs (D^8) |" in tables
+    for full in ("paper/full", "prefmpc/full", "prefmpc/full@flip0.2"):
+        assert f"## Table 1: pool-based AL vs {full}" in tables
+        assert f"## Table 2: query-synthesis AL vs {full}" in tables
+    assert "| prefmpc/pool[Dp]@flip0.2 " in tables
+    assert "## Labels needed to reach a target" in tables
+    assert "## Paired differences against the best C^0" in tables
     assert "± " in tables  # two seeds: confidence intervals
 
 
 def test_results_schema(runs):
     doc = json.loads((runs["a"] / "results.json").read_text())
     assert list(doc) == ["schema", "config", "seeds", "summary", "timing"]
-    assert doc["config"]["runs"] == ["random", "pool", "pool[Dp]", "qs", "full"]
+    assert doc["config"]["runs"] == RUNS
     assert list(doc["seeds"]) == ["0", "1"]
     for seed in doc["seeds"].values():
         assert list(seed["strategies"]) == doc["config"]["runs"]
-        for name, run in seed["strategies"].items():
+        for run in seed["strategies"].values():
             theta = run["theta"]
             assert np.asarray(theta["Q"]).shape == (6, 6)
             assert np.asarray(theta["R"]).shape == (2, 2)
             assert np.asarray(theta["P"]).shape == (6, 6)
             assert run["history"][-1]["theta"] == theta
             iters = [h["iteration"] for h in run["history"]]
-            assert iters == ([0] if name == "full" else [0, 1, 2])
+            assert iters == ([0] if run["strategy"] == "full" else [0, 1, 2])
+            assert run["test_curve"]["n_labels"] == [h["n_labels"] for h in run["history"]]
+            assert run["test_curve"]["mean_settling"][-1] == run["final"]["test"]["mean_settling"]
+            if run["recipe"] == "prefmpc":
+                assert run["unstable_thetas"] == 0
+                assert all(h["fit"]["worst_rel_gap"] <= 1e-6 for h in run["history"])
             test = run["final"]["test"]
             assert len(test["settling"]) == len(test["max_u"]) == 10
             assert test["max_settling"] == max(test["settling"])
             vs = run["final"]["vs_full"]
-            if name == "full":
+            if run["strategy"] == "full":
                 assert vs is None
             else:
                 assert 0.0 <= vs["preferred_over_full"] <= 1.0
@@ -96,7 +112,10 @@ def test_results_schema(runs):
         assert best["controller_id"] == min(key, key=key.get)
     summary = doc["summary"]
     assert set(summary["controllers"]) == {*doc["config"]["runs"], "best_c0"}
-    assert summary["curves"]["pool"]["iteration"] == [0, 1, 2]
+    assert summary["curves"]["paper/pool"]["iteration"] == [0, 1, 2]
+    assert set(summary["paired_vs_best_c0"]) == set(RUNS)
+    assert "prefmpc/random" not in summary["paired_vs_random"]
+    assert set(summary["labels_to_target"]["prefmpc/pool"]) == {"best_c0", "full"}
     assert set(doc["timing"]) >= {"total_s", "jobs", "per_seed_s"}
 
 
@@ -106,48 +125,51 @@ def test_same_seed_same_bytes_any_jobs(runs):
 
 
 def test_matches_run_direct():
-    """The experiment's random/pool/qs/full are run_direct's (same streams, same numbers)."""
+    """The experiment's runs are run_direct's with the batched simulator (same streams)."""
     al = ALConfig(
         n_controllers=4, n_initial=6, n_pool=8, n_eval=3, iterations=2, horizon=8, n_steps=10,
         adam_steps=50, lbfgs_maxiter=50,
     )  # fmt: skip
-    config = ex.ExperimentConfig(seeds=(3,), n_test=4, al=al)
-    seed = ex.run_seed(config, 3)
-    direct = run_direct(ALConfig(**{**al.__dict__, "seed": 3}), oscillating_masses())
+    config = ex.ExperimentConfig(seeds=(3,), recipes=("paper",), n_test=4, al=al)
+    seed = run_seed(config, 3)
+    plant = oscillating_masses()
+    direct = run_direct(
+        ALConfig(**{**al.__dict__, "seed": 3}), plant, simulator=BatchSimulator(plant, 8)
+    )
     for name, res in direct.items():
-        assert seed["strategies"][name]["theta"] == res.final.theta.to_dict()
-        assert seed["strategies"][name]["history"] == [
-            json.loads(json.dumps(h.as_dict())) for h in res.history
-        ]
+        run = seed["strategies"][f"paper/{name}"]
+        assert run["theta"] == res.final.theta.to_dict()
+        assert run["history"] == [json.loads(json.dumps(h.as_dict())) for h in res.history]
 
 
 def test_compare_to_full_definition():
     kL = np.array([5, 6, 7, 30])
     uL = np.array([1.0, 2.0, 0.5, 1.0])
     kF = np.array([5, 7, 7, 20])
-    uF = np.array([2.0, 1.0, 0.5, 1.0])
-    out = ex.compare_to_full(kL, uL, kF, uF)
-    # states 0 and 2 equal; scale = mean(2.0, 0.5) = 1.25
+    uF = np.array([2.0, 1.0, 0.5, 0.5])
+    out = compare_to_full(kL, uL, kF, uF)
+    # states 0 and 2 equal; scale = mean of full's max|u| over all states = 1.0
     assert out["equal_settling"] == 2
-    assert out["u_scale"] == pytest.approx(1.25)
-    assert out["u_full"]["avg"] == pytest.approx(1.0)
-    assert out["u_learned"] == pytest.approx({"avg": 0.6, "max": 0.8, "min": 0.4})
+    assert out["u_scale"] == pytest.approx(1.0)
+    assert out["u_full"] == pytest.approx({"avg": 1.25, "max": 2.0, "min": 0.5})
+    assert out["u_learned"] == pytest.approx({"avg": 0.75, "max": 1.0, "min": 0.5})
     # preferred: 0 (same kappa, less u), 1 (faster), 2 (exact tie -> learned)
     assert out["preferred_over_full"] == pytest.approx(0.75)
-    none = ex.compare_to_full([1], [1.0], [2], [1.0])
+    assert out["preferred_and_equal"] == 2
+    none = compare_to_full([1], [1.0], [2], [1.0])
     assert none["equal_settling"] == 0
     assert none["u_learned"] is None
 
 
 def test_ci95():
     v = [1.0, 2.0, 4.0]
-    out = ex.ci95(v)
+    out = ci95(v)
     assert out["mean"] == pytest.approx(7 / 3)
     assert out["ci95"] == pytest.approx(t.ppf(0.975, 2) * np.std(v, ddof=1) / math.sqrt(3))
-    one = ex.ci95([2.0, None])
+    one = ci95([2.0, None])
     assert one["n"] == 1
     assert one["ci95"] is None
-    assert ex.ci95([None])["mean"] is None
+    assert ci95([None])["mean"] is None
 
 
 def test_parse_seeds_and_lists():
@@ -161,9 +183,12 @@ def test_parse_seeds_and_lists():
     assert ex.parse_list("pool,qs,pool", ("random", "pool", "qs"), "s") == ("pool", "qs")
     with pytest.raises(ValueError, match="choose from"):
         ex.parse_list("pool,bogus", ("pool",), "strategies")
-    config = ex.ExperimentConfig(seeds=(0,), diversity=("Dp", "Dp+d", "1"))
-    names = [n for n, _, _ in config.runs()]
-    assert names == ["random", "pool[Dp]", "pool", "pool[1]", "qs", "full"]
+    assert ex.parse_floats("0,0.1,0", "noise") == (0.0, 0.1)
+    with pytest.raises(ValueError, match="noise"):
+        ex.parse_floats("0,1.5", "noise")
+    config = ex.ExperimentConfig(seeds=(0,), recipes=("paper",), diversity=("Dp", "Dp+d", "1"))
+    names = [r.name for r in config.runs()]
+    assert names == [f"paper/{n}" for n in ("random", "pool[Dp]", "pool", "pool[1]", "qs", "full")]
 
 
 def test_cli_rejects_bad_input(tmp_path, capsys):
@@ -172,6 +197,9 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
     assert _run(["--strategies", "pool,magic", "--out", str(tmp_path)]) == 2
     assert _run(["--diversity", "Dq", "--out", str(tmp_path)]) == 2
     assert _run(["--jobs", "0", "--out", str(tmp_path)]) == 2
+    assert _run(["--recipes", "mine", "--out", str(tmp_path)]) == 2
+    assert _run(["--flip-probs", "2", "--out", str(tmp_path)]) == 2
+    assert _run(["--acquisition", "nope", "--out", str(tmp_path)]) == 2
 
 
 def test_cli_module_is_light():
@@ -190,12 +218,13 @@ def test_cli_module_is_light():
 
 def test_one_seed_tables_say_no_ci(tmp_path):
     args = [a if a != "0-1" else "4" for a in TINY]
-    args = [*args, "--strategies", "pool,full", "--diversity", "Dp+d", "--jobs", "1"]
+    args = [*args, "--strategies", "pool,full", "--diversity", "Dp+d", "--jobs", "1",
+            "--recipes", "prefmpc", "--flip-probs", "0"]  # fmt: skip
     assert _run([*args, "--out", str(tmp_path)]) == 0
     tables = (tmp_path / "tables.md").read_text()
     assert "n=1, no CI" in tables
     assert "±" not in tables
-    assert "## Table 2" in tables  # present, marked not run
+    assert "## Table 1" in tables
     doc = json.loads((tmp_path / "results.json").read_text())
-    assert doc["config"]["runs"] == ["pool", "full"]
+    assert doc["config"]["runs"] == ["prefmpc/pool", "prefmpc/full"]
     assert doc["summary"]["paired_vs_random"] == {}

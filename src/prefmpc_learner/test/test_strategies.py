@@ -24,7 +24,7 @@ def test_select_pool_single_is_top_acquisition():
     _, D = _geometry(rng)
     cand = np.array([[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]])
     lab = np.array([[10, 11]])
-    prob = rng.uniform(size=5)
+    prob = rng.normal(size=5)
     for variant in ("Dp+d", "Dp", "d", "Dp*d", "1"):
         a = acquisition(prob, diversity(D, cand, lab), intra_pair_distance(D, cand), variant)
         assert select_pool(prob, D, cand, lab, 1, variant).tolist() == [int(np.argmax(a))]
@@ -36,7 +36,7 @@ def test_select_pool_batch_is_diverse_inside_the_batch():
     D = distance_matrix(F)
     cand = np.array([[0, 1], [2, 3], [4, 5]])  # pairs 0 and 1 are near duplicates
     lab = np.array([[6, 7]])
-    prob = np.array([0.5, 0.5, 0.5])
+    prob = np.zeros(3)
     a = acquisition(prob, diversity(D, cand, lab), intra_pair_distance(D, cand))
     # without batch diversity, 0 and 1 would be picked
     assert a[0] > a[2]

@@ -1,0 +1,167 @@
+"""What an experiment runs: `ExperimentConfig`, its runs, and the parsers of its options."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+from prefmpc_learner.distances import DIVERSITY_VARIANTS
+from prefmpc_learner.experiment_output import jsonable
+from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPES, ALConfig
+from prefmpc_learner.strategies import STRATEGIES
+
+__all__ = [
+    "DEFAULT_DIVERSITY",
+    "ExperimentConfig",
+    "Run",
+    "parse_floats",
+    "parse_list",
+    "parse_seeds",
+]
+
+DEFAULT_DIVERSITY = "Dp+d"
+"""The D^k variant of the run named plain "pool" (the paper's recommendation)."""
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """Seeds from "0-9" (inclusive range), "0,3,5", "2" or a mix ("0-3,7"); sorted, unique."""
+    seeds: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ValueError(f"bad seed spec {part!r}: use N, N-M or a comma list") from None
+        if a < 0 or b < a:
+            raise ValueError(f"bad seed range {part!r}: need 0 <= N <= M")
+        seeds.update(range(a, b + 1))
+    if not seeds:
+        raise ValueError(f"no seeds in {text!r}")
+    return tuple(sorted(seeds))
+
+
+def parse_list(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
+    """Comma list of names from ``allowed``, in the given order, duplicates dropped."""
+    names = [p.strip() for p in str(text).split(",") if p.strip()]
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        raise ValueError(f"bad {what} {bad or text!r}: choose from {', '.join(allowed)}")
+    return tuple(dict.fromkeys(names))
+
+
+def parse_floats(text: str, what: str, low: float = 0.0, high: float = 1.0) -> tuple[float, ...]:
+    """Comma list of numbers in [low, high], in the given order, duplicates dropped."""
+    try:
+        values = [float(p) for p in str(text).split(",") if p.strip()]
+    except ValueError:
+        raise ValueError(f"bad {what} {text!r}: a comma list of numbers") from None
+    if not values or any(not low <= v <= high for v in values):
+        raise ValueError(f"bad {what} {text!r}: numbers in [{low}, {high}]")
+    return tuple(dict.fromkeys(values))
+
+
+class Run(NamedTuple):
+    """One AL run of a seed: its name and what makes it."""
+
+    name: str
+    recipe: str
+    strategy: str
+    diversity: str
+    flip_prob: float
+
+    def al(self, base: ALConfig) -> ALConfig:
+        """``base`` for this run; the paper's runs keep the paper's acquisition and QS state
+        (the options of ``base`` are prefmpc's)."""
+        paper = {"acquisition": "ud", "qs_x0": "farthest"} if self.recipe == "paper" else {}
+        return dataclasses.replace(base, recipe=self.recipe, diversity=self.diversity, **paper)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    """What `run_seed` / `run_experiment` run.
+
+    Attributes:
+        seeds: the seeds (each a whole independent experiment).
+        recipes: `RECIPES` to run, each with every strategy.
+        strategies: subset of `STRATEGIES`, in run order.
+        diversity: D^k variants of the pool strategy (`DIVERSITY_VARIANTS`), one run each.
+        flip_probs: label noise levels: the oracle flips each label with this probability
+            (0 = the paper's deterministic Pi_kappa); every run is made at every level.
+        beta: Bradley-Terry rationality of the oracle on the settling-time difference
+            (P(first preferred) = sigmoid(beta * dk)); None = the hard decision.
+        n_test: number of held-out test initial states.
+        plant: plant name or YAML path (`prefmpc_plant.model.plant_by_name`).
+        al: sizes and training settings of every loop (its ``seed``, ``strategies``,
+            ``recipe`` and ``diversity`` are set per seed / per run; its acquisition and QS
+            state apply to the prefmpc runs, the paper's runs keep the paper's).
+    """
+
+    seeds: tuple[int, ...] = tuple(range(20))
+    recipes: tuple[str, ...] = RECIPES
+    strategies: tuple[str, ...] = STRATEGIES
+    diversity: tuple[str, ...] = (DEFAULT_DIVERSITY,)
+    flip_probs: tuple[float, ...] = (0.0,)
+    beta: float | None = None
+    n_test: int = 200
+    plant: str = "oscillating_masses"
+    al: ALConfig = dataclasses.field(default_factory=lambda: ALConfig(recipe="prefmpc"))
+
+    def __post_init__(self) -> None:
+        for name in ("seeds", "recipes", "strategies", "diversity", "flip_probs"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
+            raise ValueError(f"seeds must be distinct non-negative integers, got {self.seeds}")
+        parse_list(",".join(self.recipes), RECIPES, "recipes")
+        parse_list(",".join(self.strategies), STRATEGIES, "strategies")
+        parse_list(",".join(self.diversity), DIVERSITY_VARIANTS, "diversity variants")
+        parse_floats(",".join(map(str, self.flip_probs)), "flip probabilities")
+        if self.al.acquisition not in ACQUISITIONS or self.al.qs_x0 not in QS_X0:
+            raise ValueError("bad acquisition or qs_x0")
+        if self.beta is not None and not self.beta > 0.0:
+            raise ValueError("beta must be > 0")
+        if self.n_test < 1:
+            raise ValueError("n_test must be >= 1")
+
+    @property
+    def noisy(self) -> bool:
+        return self.beta is not None or any(p > 0.0 for p in self.flip_probs)
+
+    def runs(self) -> tuple[Run, ...]:
+        """Every run of one seed, in run order: by noise level, recipe, strategy, variant.
+
+        Names: "<recipe>/<strategy>" ("pool[<variant>]" for the other D^k variants), with
+        "@flip<p>" appended at a noise level p > 0.
+        """
+        out = []
+        for flip in self.flip_probs:
+            suffix = f"@flip{flip:g}" if flip > 0.0 else ""
+            for recipe in self.recipes:
+                for s in self.strategies:
+                    variants = self.diversity if s == "pool" else (DEFAULT_DIVERSITY,)
+                    for v in variants:
+                        base = s if s != "pool" or v == DEFAULT_DIVERSITY else f"pool[{v}]"
+                        out.append(Run(f"{recipe}/{base}{suffix}", recipe, s, v, flip))
+        return tuple(out)
+
+    def to_dict(self) -> dict[str, Any]:
+        al = dataclasses.asdict(self.al)
+        for k in ("seed", "strategies", "diversity", "recipe"):
+            al.pop(k)
+        return {
+            "seeds": list(self.seeds),
+            "recipes": list(self.recipes),
+            "strategies": list(self.strategies),
+            "diversity": list(self.diversity),
+            "flip_probs": list(self.flip_probs),
+            "beta": self.beta,
+            "runs": [r.name for r in self.runs()],
+            "n_test": self.n_test,
+            "plant": self.plant,
+            "al": jsonable(al),
+        }

@@ -1,0 +1,179 @@
+"""One seed of the experiment: every run on one shared `Problem`, every controller on test states.
+
+Documented choices:
+
+- Random streams of seed s: ``rng = default_rng(s)``; `split_generators` gives the problem's
+  generator and one loop generator per strategy exactly as `run_direct`; every run of a
+  strategy (each recipe, D^k variant and noise level) starts from a fresh copy of that
+  strategy's generator, so runs of one seed are paired. The test states are
+  ``plant.sample_x0(rng.spawn(1)[0], n_test)`` (a third child, independent of the rest). A noisy
+  oracle draws from ``default_rng([s, crc32(run name)])``.
+- Trajectories come from the batched exact closed loop (`BatchSimulator`), which equals the
+  per-step MPC to ~1e-9 where both certify; ``fallbacks`` counts members it re-simulated with
+  the per-step MPC.
+- Best C^0: the C^0 member with the smallest max settling time on the evaluation states
+  (never the test states), ties to the smaller mean, then to the lower index.
+- Every theta^k of every run is also simulated from the test states (``test_curve``: mean
+  settling and unsettled count per iteration): the labels-to-target table and the figure of
+  test settling against labels come from it. Only the final theta is used for the headline
+  numbers; nothing on the test states feeds back into learning or selection.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from prefmpc_learner.al_loop import ALLoop
+from prefmpc_learner.direct import BatchSimulator, drive
+from prefmpc_learner.experiment_config import ExperimentConfig
+from prefmpc_learner.experiment_stats import compare_to_full
+from prefmpc_learner.metrics import max_abs_u, settling_time
+from prefmpc_learner.preference import PreferenceFunction
+from prefmpc_learner.problem import split_generators
+from prefmpc_learner.trajectory import simulate_batch
+from prefmpc_mpc.theta import Theta
+
+__all__ = ["BEST_C0", "run_seed"]
+
+BEST_C0 = "best_c0"
+
+
+class _Scorer:
+    """Settling times and max |u| of a theta's closed loops from fixed initial states."""
+
+    def __init__(self, plant: Any, horizon: int, n_steps: int, C: np.ndarray, eps: float):
+        self.plant, self.horizon, self.n_steps, self.C, self.eps = plant, horizon, n_steps, C, eps
+        self.fallbacks = 0
+
+    def __call__(self, theta: Theta, x0s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        batch = simulate_batch(self.plant, theta, x0s, self.n_steps, horizon=self.horizon)
+        self.fallbacks += batch.n_fallback
+        trajs = batch.trajectories
+        kappa = np.atleast_1d(settling_time(trajs, self.C, self.eps)).astype(int)
+        return kappa, np.atleast_1d(max_abs_u(trajs)).astype(float)
+
+
+def _metrics_block(kappa: np.ndarray, umax: np.ndarray, n_steps: int) -> dict[str, Any]:
+    return {
+        "mean_settling": float(np.mean(kappa)),
+        "max_settling": int(np.max(kappa)),
+        "unsettled": int(np.sum(kappa >= n_steps)),
+        "mean_max_u": float(np.mean(umax)),
+        "settling": kappa.tolist(),
+        "max_u": umax.tolist(),
+    }
+
+
+def run_seed(
+    config: ExperimentConfig,
+    seed: int,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run every run of ``config`` and the best C^0 for one seed; evaluate on the test states.
+
+    Returns ``{"strategies": {name: run}, "best_c0": {...}, "timing": {...}}`` (see the
+    README schema); everything but ``"timing"`` is a deterministic function of (config, seed).
+    """
+    t_seed = time.perf_counter()
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(config.plant)
+    al = config.al.__class__(**{**config.al.__dict__, "seed": int(seed)})
+    rng = np.random.default_rng(int(seed))
+    problem, loop_rngs = split_generators(al, plant, rng)
+    (g_test,) = rng.spawn(1)
+    loop_seeds = {s: g.bit_generator.seed_seq for s, g in loop_rngs.items()}
+    test_x0 = np.asarray(plant.sample_x0(g_test, config.n_test), dtype=float)
+    simulator = BatchSimulator(plant, al.horizon)
+    score = _Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
+    caches: dict[float, dict] = {}
+    runs: dict[str, dict[str, Any]] = {}
+    timing: dict[str, float] = {}
+    tests: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    for run in config.runs():
+        t0 = time.perf_counter()
+        if run.flip_prob > 0.0 or config.beta is not None:
+            oracle_rng = np.random.default_rng([int(seed), zlib.crc32(run.name.encode())])
+            oracle = PreferenceFunction(
+                problem.C, al.eps, beta=config.beta, flip_prob=run.flip_prob, rng=oracle_rng
+            )
+        else:
+            oracle = PreferenceFunction(problem.C, al.eps)
+        loop_rng = np.random.default_rng(loop_seeds[run.strategy])
+        loop = ALLoop(problem, run.strategy, run.al(al), loop_rng, run.name)
+        res = drive(loop, simulator, oracle, caches.setdefault(run.flip_prob, {}))
+        final = res.final
+        curve = [score(h.theta, test_x0) for h in res.history[:-1]]
+        tests[run.name] = score(final.theta, test_x0)
+        curve.append(tests[run.name])
+        runs[run.name] = {
+            "recipe": run.recipe,
+            "strategy": run.strategy,
+            "diversity": run.diversity if run.strategy == "pool" else None,
+            "flip_prob": run.flip_prob,
+            "n_labels": final.n_labels,
+            "controller_id": final.controller_id,
+            "theta": final.theta.to_dict(),
+            "history": [h.as_dict() for h in res.history],
+            "test_curve": {
+                "n_labels": [h.n_labels for h in res.history],
+                "mean_settling": [float(k.mean()) for k, _ in curve],
+                "unsettled": [int((k >= al.n_steps).sum()) for k, _ in curve],
+            },
+            "unstable_thetas": sum(not h.stability["stable"] for h in res.history),
+            "final": {
+                "eval": _metrics_block(final.eval_settling, final.eval_max_u, al.n_steps),
+                "test": _metrics_block(*tests[run.name], al.n_steps),
+                "vs_full": None,
+            },
+        }
+        timing[run.name] = time.perf_counter() - t0
+        if progress is not None:
+            progress(run.name)
+
+    t0 = time.perf_counter()
+    selection = {}
+    eval_x0 = np.stack([problem.states[s] for s in problem.eval_states])
+    for idx, (cid, theta) in enumerate(problem.controllers.items()):
+        kappa, umax = score(theta, eval_x0)
+        selection[cid] = (int(kappa.max()), float(kappa.mean()), idx, kappa, umax)
+    best = min(selection, key=lambda c: selection[c][:3])
+    tests[BEST_C0] = score(problem.controllers[best], test_x0)
+    best_c0 = {
+        "controller_id": best,
+        "theta": problem.controllers[best].to_dict(),
+        "selection": {
+            c: {"max_settling": v[0], "mean_settling": v[1]} for c, v in selection.items()
+        },
+        "final": {
+            "eval": _metrics_block(selection[best][3], selection[best][4], al.n_steps),
+            "test": _metrics_block(*tests[BEST_C0], al.n_steps),
+            "vs_full": None,
+        },
+    }
+    timing[BEST_C0] = time.perf_counter() - t0
+    if progress is not None:
+        progress(BEST_C0)
+
+    # each run against "full" of its own recipe and noise level; best C^0 against each full
+    fulls = {(r.recipe, r.flip_prob): r.name for r in config.runs() if r.strategy == "full"}
+    for run in config.runs():
+        full = fulls.get((run.recipe, run.flip_prob))
+        if full is not None and run.name != full:
+            runs[run.name]["final"]["vs_full"] = compare_to_full(*tests[run.name], *tests[full])
+    best_c0["vs_full"] = {
+        full: compare_to_full(*tests[BEST_C0], *tests[full]) for full in fulls.values()
+    }
+    timing["total"] = time.perf_counter() - t_seed
+    return {
+        "strategies": runs,
+        "best_c0": best_c0,
+        "fallbacks": simulator.fallbacks + score.fallbacks,
+        "timing": timing,
+    }

@@ -1,0 +1,183 @@
+"""One AL experiment's configuration (`ALConfig`) and its shared data (`Problem`).
+
+`make_problem` draws C^0, D^0, the pool and the evaluation states of Section 4;
+`split_generators` is the one rule every driver (direct, graph, experiment) uses to derive the
+problem's generator and one generator per strategy from a seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from prefmpc_learner.metrics import EPS
+from prefmpc_learner.strategies import STRATEGIES, random_diagonal_theta
+from prefmpc_learner.surrogate import PreferenceSurrogate
+from prefmpc_mpc.theta import Theta
+
+__all__ = [
+    "ACQUISITIONS",
+    "QS_X0",
+    "RECIPES",
+    "TERMINALS",
+    "ALConfig",
+    "Problem",
+    "TrajKey",
+    "make_problem",
+    "split_generators",
+]
+
+RECIPES = ("paper", "prefmpc")
+ACQUISITIONS = ("ud", "bald")
+QS_X0 = ("farthest", "uniform", "uncertain")
+TERMINALS = ("dare", "learned")
+
+TrajKey = tuple[str, str]
+"""(controller_id, state_id) of a trajectory."""
+
+
+@dataclass(frozen=True)
+class ALConfig:
+    """Sizes and settings of one AL experiment (defaults: the paper's Section 4).
+
+    ``recipe`` picks how a theta is learned from the labels (`prefmpc_learner.recipes`):
+    "paper" (two Adam + L-BFGS-B fits, the better on the evaluation states kept) or "prefmpc"
+    (one certified convex fit, rho by cross-validated log-likelihood over ``rho_grid`` with
+    ``cv_folds`` folds, a stabilizing MPC theta: Q and R floored at ``floor`` of their scale,
+    terminal cost from the DARE when ``terminal`` is "dare"). ``acquisition`` is the pool
+    score: "ud" (the paper's U x D^k) or "bald" (expected information gain under a bootstrap
+    ensemble of ``ensemble`` fits, prefmpc recipe only). ``qs_x0``: how query synthesis picks its
+    state: "farthest" (eq:greedy_dist), "uniform" (the ablation) or "uncertain" (the state and
+    opponent of largest acquisition among ``qs_x0_candidates`` uniform states, prefmpc only).
+    """
+
+    n_controllers: int = 10
+    n_initial: int = 20
+    n_pool: int = 280
+    n_eval: int = 10
+    iterations: int = 20
+    n_k: int = 1
+    horizon: int = 30
+    n_steps: int = 30
+    diversity: str = "Dp+d"
+    strategies: tuple[str, ...] = STRATEGIES
+    seed: int = 0
+    eps: float = EPS
+    c0_log10_range: tuple[float, float] = (-2.0, 2.0)
+    qs_candidates: int = 4096
+    diagonal: bool = False
+    reg: float = 1e-4
+    adam_steps: int = 1000
+    lr: float = 1e-3
+    lbfgs_maxiter: int = 500
+    recipe: str = "paper"
+    acquisition: str = "ud"
+    qs_x0: str = "farthest"
+    qs_x0_candidates: int = 8
+    rho_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+    cv_folds: int = 5
+    ensemble: int = 16
+    terminal: str = "dare"
+    floor: float = 1e-3
+
+    def __post_init__(self) -> None:
+        choices = {
+            "recipe": RECIPES,
+            "acquisition": ACQUISITIONS,
+            "qs_x0": QS_X0,
+            "terminal": TERMINALS,
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.recipe == "paper" and (self.acquisition == "bald" or self.qs_x0 == "uncertain"):
+            raise ValueError("bald and uncertain QS need a posterior: use recipe='prefmpc'")
+        object.__setattr__(self, "rho_grid", tuple(float(r) for r in self.rho_grid))
+        if not self.rho_grid or min(self.rho_grid) <= 0.0:
+            raise ValueError("rho_grid needs at least one positive value")
+        if self.cv_folds < 2 or self.ensemble < 2 or self.qs_x0_candidates < 1:
+            raise ValueError("cv_folds and ensemble must be >= 2, qs_x0_candidates >= 1")
+
+    def surrogate(self) -> PreferenceSurrogate:
+        """A fresh, unfitted surrogate with this configuration's training settings."""
+        return PreferenceSurrogate(
+            diagonal=self.diagonal,
+            reg=self.reg,
+            adam_steps=self.adam_steps,
+            lr=self.lr,
+            lbfgs_maxiter=self.lbfgs_maxiter,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Data shared by every strategy of one seed: C^0, states, D^0, pool, evaluation states,
+    and the plant's matrices (A, B for the stabilizing terminal cost and the check)."""
+
+    controllers: dict[str, Theta]
+    states: dict[str, np.ndarray]
+    initial_pairs: tuple[tuple[TrajKey, TrajKey], ...]
+    pool_pairs: tuple[tuple[TrajKey, TrajKey], ...]
+    eval_states: tuple[str, ...]
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    x0_min: np.ndarray
+    x0_max: np.ndarray
+    nx: int
+    nu: int
+
+
+def make_problem(config: ALConfig, plant: Any, rng: np.random.Generator) -> Problem:
+    """Draw C^0, the D^0 and pool pairs and the evaluation states (Section 4).
+
+    C^0: `random_diagonal_theta` (log-uniform diagonals over ``config.c0_log10_range``).
+    D^0 then pool: one state uniform in X0 per pair (``plant.sample_x0``) and two distinct
+    controllers of C^0 uniformly. Evaluation states: uniform in X0. Four independent child
+    generators of ``rng`` (controllers, states, pair controllers, evaluation states), so that
+    e.g. a larger pool leaves C^0 and the evaluation states unchanged.
+    """
+    g_ctrl, g_state, g_pair, g_eval = rng.spawn(4)
+    controllers = {
+        f"c{i}": random_diagonal_theta(plant.nx, plant.nu, g_ctrl, config.c0_log10_range)
+        for i in range(config.n_controllers)
+    }
+    n_pairs = config.n_initial + config.n_pool
+    x0 = plant.sample_x0(g_state, n_pairs)
+    states = {f"x{i}": np.asarray(x0[i], dtype=float) for i in range(n_pairs)}
+    pairs = []
+    for i in range(n_pairs):
+        a, b = g_pair.choice(config.n_controllers, size=2, replace=False)
+        pairs.append(((f"c{a}", f"x{i}"), (f"c{b}", f"x{i}")))
+    xe = plant.sample_x0(g_eval, config.n_eval)
+    eval_ids = tuple(f"e{i}" for i in range(config.n_eval))
+    states.update({s: np.asarray(xe[i], dtype=float) for i, s in enumerate(eval_ids)})
+    return Problem(
+        controllers=controllers,
+        states=states,
+        initial_pairs=tuple(pairs[: config.n_initial]),
+        pool_pairs=tuple(pairs[config.n_initial :]),
+        eval_states=eval_ids,
+        A=np.asarray(plant.A, dtype=float),
+        B=np.asarray(plant.B, dtype=float),
+        C=np.asarray(plant.C, dtype=float),
+        x0_min=np.asarray(plant.x0_min, dtype=float),
+        x0_max=np.asarray(plant.x0_max, dtype=float),
+        nx=int(plant.nx),
+        nu=int(plant.nu),
+    )
+
+
+def split_generators(
+    config: ALConfig, plant: Any, rng: np.random.Generator
+) -> tuple[Problem, dict[str, np.random.Generator]]:
+    """The `Problem` of a run and one generator per strategy of `STRATEGIES` (by position).
+
+    Every driver (`run_direct`, the learner node) derives its loops this way, so the same seed
+    gives the same problem and the same loop whatever drives it.
+    """
+    g_problem, g_loops = rng.spawn(2)
+    loop_rngs = dict(zip(STRATEGIES, g_loops.spawn(len(STRATEGIES)), strict=True))
+    return make_problem(config, plant, g_problem), loop_rngs

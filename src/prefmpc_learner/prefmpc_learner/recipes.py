@@ -1,0 +1,136 @@
+"""How a theta is learned from the labelled pairs: the paper's recipe and prefmpc's.
+
+Both fit eq:learn:prob on the labelled dataset; they differ in how the fit is solved, how a
+candidate is chosen and what the MPC receives:
+
+* ``paper`` (Section 4): two Adam + L-BFGS-B fits per iteration, one from a random start and one
+  warm started from theta^{k-1} (`PreferenceSurrogate`), both simulated on the evaluation states;
+  the one with the smaller max settling time is kept (`choose_by_evaluation`). The MPC gets the
+  learned (Q, R, P) as they are.
+* ``prefmpc``: one certified fit of the convex problem in (Q, R, P) (`convex_fit`), with the
+  regularization weight rho chosen by the cross-validated log-likelihood of the labels over a
+  grid; nothing but the labels decides. The MPC gets `stabilizing_theta` of the fit (normalized,
+  Q and R floored, DARE terminal cost). The fitted sigma (unnormalized: its scale is the
+  logistic's sharpness) drives the acquisition; with ``acquisition="bald"`` a bootstrap ensemble
+  of certified fits at the chosen rho is its posterior.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from prefmpc_learner.convex_fit import fit_many, log_likelihood
+from prefmpc_learner.problem import ALConfig
+from prefmpc_mpc.stability import stabilizing_theta
+from prefmpc_mpc.theta import Theta
+
+__all__ = ["Candidate", "cv_folds", "fit_paper", "fit_prefmpc"]
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One fitted theta of an iteration.
+
+    ``theta`` is what the MPC receives, ``weights`` the surrogate's w = (vec Q, vec R, vec P)
+    (sigma = phi . w, for the acquisition), ``ensemble`` an (E, F) posterior sample of w or
+    None, ``params`` the warm start of the next paper fit, ``fit`` what to report.
+    """
+
+    theta: Theta
+    weights: np.ndarray
+    loss: float
+    params: np.ndarray | None = None
+    ensemble: np.ndarray | None = None
+    fit: dict[str, Any] = field(default_factory=dict)
+
+
+def fit_paper(
+    config: ALConfig,
+    fT: np.ndarray,
+    fS: np.ndarray,
+    y: np.ndarray,
+    nu: int,
+    *,
+    warm: np.ndarray | None,
+    rng: np.random.Generator,
+) -> Candidate:
+    """The paper's fit: Adam then L-BFGS-B from a random start (``warm`` None) or from ``warm``."""
+    model = config.surrogate()
+    if warm is None:
+        model.fit(fT, fS, y, key=rng, nu=nu)
+    else:
+        model.fit(fT, fS, y, init=warm, nu=nu)
+    return Candidate(
+        theta=model.theta_,
+        weights=model.weights_,
+        loss=float(model.loss_),
+        params=model.params_,
+        fit={"recipe": "paper", "rho": config.reg, "lbfgs_iterations": model.n_iter_},
+    )
+
+
+def cv_folds(n: int, k: int) -> np.ndarray:
+    """Fold of each of n labelled pairs (in label order): i mod k, so every fold is non-empty."""
+    return np.arange(n) % max(1, min(k, n))
+
+
+def fit_prefmpc(
+    config: ALConfig,
+    fT: np.ndarray,
+    fS: np.ndarray,
+    y: np.ndarray,
+    A: np.ndarray,
+    B: np.ndarray,
+    *,
+    rng: np.random.Generator,
+) -> Candidate:
+    """prefmpc's fit: rho by K-fold CV log-likelihood, then one certified fit on every label.
+
+    Every fit of the grid (K folds and the full data, for every rho) is one batched call; rho*
+    maximizes the mean held-out log-likelihood (ties: the larger rho, the simpler model). With
+    ``config.acquisition == "bald"`` a bootstrap ensemble (multinomial weights from ``rng``) of
+    certified fits at rho* is the posterior; otherwise ``rng`` is not used.
+    """
+    nu = B.shape[1]
+    n = y.shape[0]
+    grid = np.asarray(config.rho_grid, dtype=float)
+    folds = cv_folds(n, config.cv_folds)
+    k = int(folds.max()) + 1
+    masks = [folds != f for f in range(k)] if k > 1 else []
+    weights = np.array([*masks, np.ones(n, bool)], dtype=float)
+    W = np.repeat(weights, grid.size, axis=0)
+    rhos = np.tile(grid, weights.shape[0])
+    fits = fit_many(fT, fS, y, W, rhos, diagonal=config.diagonal, nu=nu)
+    score = np.zeros(grid.size)
+    for f in range(len(masks)):
+        held = folds == f
+        for j in range(grid.size):
+            fold_fit = fits[f * grid.size + j]
+            score[j] += log_likelihood(fold_fit, fT[held], fS[held], y[held], mean=False) / n
+    best = max(range(grid.size), key=lambda j: (round(score[j], 12), grid[j]))
+    final = fits[len(masks) * grid.size + best]
+    ensemble = None
+    if config.acquisition == "bald":
+        counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
+        boot = fit_many(fT, fS, y, counts, grid[best], diagonal=config.diagonal, nu=nu)
+        ensemble = np.stack([b.w for b in boot])
+    theta = stabilizing_theta(A, B, final.Q, final.R, final.P, floor=config.floor,
+                              terminal=config.terminal)  # fmt: skip
+    worst_gap = max(float(f.rel_gap) for f in fits)
+    return Candidate(
+        theta=theta,
+        weights=np.asarray(final.w, dtype=float),
+        loss=float(final.loss),
+        ensemble=ensemble,
+        fit={
+            "recipe": "prefmpc",
+            "rho": float(grid[best]),
+            "cv_loglik": [float(s) for s in score],
+            "rel_gap": float(final.rel_gap),
+            "worst_rel_gap": worst_gap,
+            "n_fits": len(fits) + (0 if ensemble is None else ensemble.shape[0]),
+        },
+    )
