@@ -53,8 +53,17 @@ total, equal to ``adaptive_rho_interval`` so that rho can adapt in every chunk);
 the active-set step starts from OSQP's iterate, and OSQP goes on (warm) only when that does not
 certify. Cold starts on ill-conditioned learned thetas otherwise take hundreds of iterations.
 A tick's first chunk checks termination after every iteration: warm started from the shifted
-plan, OSQP typically meets eps after one. Later chunks check at their end only, since a check
-costs about as much as an iteration."""
+plan, OSQP typically meets eps after one. Later chunks (and a cold tick's first, see
+COLD_CHECK) check at their end only, since a check costs more than an iteration (here 3.7 us
+against 2.9 us for the iteration itself)."""
+COLD_CHECK = PROBE_ITER
+"""Termination check interval of the first chunk of a cold tick (the first of an episode: no
+plan to start from). From zeros OSQP needs 25 or more iterations in 9 of 10 cold ticks, so
+checks after every iteration cost 25 x 3.7 us for nothing; checked at the chunk's end only, the
+iterates and the rho adaptation (at the chunk's last iteration) are the same, and a cold tick
+that converges earlier stops at 25 instead, where the exact active-set step certifies the same
+solution (every input and rho equal, bit for bit, over 2,148 cold episodes of random, learned
+and ill-conditioned thetas; only the iteration count reported differs)."""
 
 OSQP_SETTINGS: dict[str, Any] = {
     # Deterministic rho adaptation: every 25 iterations, not after a fraction of the setup *time*
@@ -236,9 +245,10 @@ class MPC:
         self._condensed = formulation == "condensed"
         self._useq_lo = self._u_lo.reshape(N, nu)
         self._useq_hi = self._u_hi.reshape(N, nu)
-        # Per-tick buffers (OSQP copies vectors in, so they can be reused).
-        self._ws_x = np.zeros(self._n)
-        self._ws_y = np.zeros(self._m)
+        # Per-tick buffers (OSQP copies vectors in, so they can be reused). _ws_x, _ws_y name
+        # the next tick's warm start: these buffers, or views into the active-set step's output.
+        self._ws_x_buf = self._ws_x = np.zeros(self._n)
+        self._ws_y_buf = self._ws_y = np.zeros(self._m)
         self._zeros_n = np.zeros(self._n)
         self._zeros_m = np.zeros(self._m)
         self._warm = False
@@ -246,10 +256,10 @@ class MPC:
         self.active_set_step = bool(active_set) and self._condensed and not self._has_state_rows
         self._max_iter = int(self._settings["max_iter"])
         self._first_chunk = self._max_iter
+        self._chunk: tuple[int, int] | None = None  # OSQP's (max_iter, check_termination) now
         if self.active_set_step:
             self._first_chunk = min(PROBE_ITER, self._max_iter)
-            self._set_chunk(self._first_chunk, 1)
-        self._chunked = False
+            self._use_chunk(self._first_chunk, 1)
 
     # ------------------------------------------------------------------ setup
     def _bind_solver(self) -> None:
@@ -262,8 +272,9 @@ class MPC:
         """
         core = getattr(self._solver, "_solver", None)
         if all(hasattr(core, a) for a in ("update_data_vec", "warm_start", "solve", "info")):
-            self._update_vec = core.update_data_vec
+            self._update_vec = core.update_data_vec  # positional (q, l, u), None = unchanged
             self._warm_start = core.warm_start
+            self._rho = lambda: core.get_settings().rho
             settings = self._solver.settings
 
             def set_chunk(max_iter: int, check_termination: int) -> None:
@@ -279,7 +290,7 @@ class MPC:
         else:
             public = self._solver
 
-            def update_vec(q: Any = None, l: Any = None, u: Any = None) -> None:  # noqa: E741
+            def update_vec(q: Any, l: Any, u: Any) -> None:  # noqa: E741
                 public.update(**{k: v for k, v in (("q", q), ("l", l), ("u", u)) if v is not None})
 
             def warm_start(x: np.ndarray, y: np.ndarray) -> None:
@@ -294,6 +305,7 @@ class MPC:
 
             self._update_vec = update_vec
             self._warm_start = warm_start
+            self._rho = lambda: None  # unknown: reset() always restores rho
         self._run = run
         self._set_chunk = set_chunk
 
@@ -320,6 +332,21 @@ class MPC:
         self._Pd_diag = np.ones(n)
         self._x1 = np.ones(nx + 1)  # (x, 1): one product gives (U, y) of a region
         self._as_buf = np.zeros(n)
+        # A region's rows give (U, u_{N-1}, y, y_{N-1}) in one product, so that the warm start
+        # shifted by one stage (the last stage repeated) is a view: _as_out[nu : n + nu] and
+        # _as_out[n + 2 nu :].
+        self._as_out = np.zeros(2 * (n + nu))
+        self._as_U = self._as_out[:n]
+        self._as_y = self._as_out[n + nu : 2 * n + nu]
+        self._as_U2 = self._as_U.reshape(N, nu)
+        self._as_ws_x = self._as_out[nu : n + nu]
+        self._as_ws_y = self._as_out[n + 2 * nu :]
+        self._row_order = np.concatenate(
+            [np.arange(n), np.arange(n - nu, n), n + np.arange(n), n + np.arange(n - nu, n)]
+        )
+        self._key_buf = np.zeros(2 * n, dtype=bool)  # (t > c_hi, t < c_lo): an active set
+        self._key_hi = self._key_buf[:n]
+        self._key_lo = self._key_buf[n:]
         self._l_x = self._l[n:]  # views: the state rows' bounds are rewritten per tick
         self._u_x = self._u[n:]
         self._shift_x = _shift_index([(0, nu, N)], n)
@@ -410,9 +437,15 @@ class MPC:
         """Forget the warm start and restore the initial rho: the next episode is independent of
         what ran before."""
         self._warm = False
-        self._solver.update_settings(rho=self._rho0)
+        if self._rho() != self._rho0:  # a refactorization of OSQP's KKT matrix (~30 us)
+            self._solver.update_settings(rho=self._rho0)
         self._warm_start(self._zeros_n, self._zeros_m)
         self._prev_useq = None
+
+    def _use_chunk(self, max_iter: int, check_termination: int) -> None:
+        if self._chunk != (max_iter, check_termination):
+            self._set_chunk(max_iter, check_termination)
+            self._chunk = (max_iter, check_termination)
 
     def solve(self, x: np.ndarray) -> MPCSolution:
         """Solve eq:prefMPC for x_0 = x and return u_0^* with OSQP's status."""
@@ -424,40 +457,42 @@ class MPC:
                 np.dot(self._Phi_x, x, out=self._state_buf)
                 np.subtract(self._x_lo, self._state_buf, out=self._l_x)
                 np.subtract(self._x_hi, self._state_buf, out=self._u_x)
-                self._update_vec(q=self._q, l=self._l, u=self._u)
+                self._update_vec(self._q, self._l, self._u)
             else:
-                self._update_vec(q=self._q, l=None, u=None)
+                self._update_vec(self._q, None, None)
         else:
             self._l[: self.nx] = x
             self._u[: self.nx] = x
-            self._update_vec(q=None, l=self._l, u=self._u)
+            self._update_vec(None, self._l, self._u)
         if self._warm:
             self._warm_start(self._ws_x, self._ws_y)
-        if self._chunked:  # the previous tick went on in PROBE_ITER chunks
-            self._set_chunk(self._first_chunk, 1)
-            self._chunked = False
+            if self.active_set_step:
+                self._use_chunk(self._first_chunk, 1)
+        elif self.active_set_step:
+            self._use_chunk(self._first_chunk, min(COLD_CHECK, self._first_chunk))
         info, z, y = self._run()
-        status_val, status, iters, t = info.status_val, info.status, info.iter, info.solve_time
-        while self.active_set_step and status_val in _USABLE and math.isfinite(z @ z):
-            # A checkpoint after every chunk while the budget lasts, and at "solved".
-            remaining = self._max_iter - iters
-            if status_val != _SOLVED and remaining <= 0:
-                break
-            t0 = time.perf_counter()
-            exact = self._active_set(x, z, y)
-            t += time.perf_counter() - t0
-            if exact is not None:
-                return self._accept(exact, "solved", _SOLVED, iters, t)
-            if status_val == _SOLVED:
-                break
-            # Not certified: OSQP goes on from its iterate.
-            self._warm_start(z.copy(), y.copy())
-            chunk = min(PROBE_ITER, remaining)
-            self._set_chunk(chunk, chunk)
-            self._chunked = True
-            info, z, y = self._run()
-            status_val, status = info.status_val, info.status
-            iters, t = iters + info.iter, t + info.solve_time
+        status_val, iters, t = info.status_val, info.iter, info.solve_time
+        if self.active_set_step:
+            while status_val in _USABLE and math.isfinite(z @ z):
+                # A checkpoint after every chunk while the budget lasts, and at "solved".
+                remaining = self._max_iter - iters
+                if status_val != _SOLVED and remaining <= 0:
+                    break
+                t0 = time.perf_counter()
+                exact = self._active_set(x, z, y)
+                t += time.perf_counter() - t0
+                if exact:
+                    return self._accept_exact(iters, t)
+                if status_val == _SOLVED:
+                    break
+                # Not certified: OSQP goes on from its iterate.
+                self._warm_start(z.copy(), y.copy())
+                chunk = min(PROBE_ITER, remaining)
+                self._use_chunk(chunk, chunk)
+                info, z, y = self._run()
+                status_val = info.status_val
+                iters, t = iters + info.iter, t + info.solve_time
+        status = info.status
         if status_val in _USABLE and math.isfinite(z @ z):
             return self._accept((z, y), status, status_val, iters, t)
         useq = self._fallback_plan()
@@ -465,11 +500,22 @@ class MPC:
         self._warm_start(self._zeros_n, self._zeros_m)
         return self._finish(useq, f"{status} (fallback)", status_val, iters, t, optimal=False)
 
+    def _accept_exact(self, it: int, t: float) -> MPCSolution:
+        """Use the active-set step's solution (in ``_as_out``): its shifted views are the next
+        warm start; the plan is a clipped copy."""
+        self._ws_x, self._ws_y = self._as_ws_x, self._as_ws_y
+        self._warm = True
+        useq = np.minimum(self._as_U2, self._useq_hi)
+        np.maximum(useq, self._useq_lo, out=useq)
+        self._prev_useq = useq
+        return MPCSolution(useq[0].copy(), "solved", _SOLVED, it, t, True, useq)
+
     def _accept(
         self, zy: tuple[np.ndarray, np.ndarray], status: str, status_val: int, it: int, t: float
     ) -> MPCSolution:
         """Use the primal-dual pair (z, y): warm start of the next tick, plan, solution."""
         z, y = zy
+        self._ws_x, self._ws_y = self._ws_x_buf, self._ws_y_buf
         np.take(z, self._shift_x, out=self._ws_x)
         np.take(y, self._shift_y, out=self._ws_y)
         self._warm = True
@@ -492,70 +538,75 @@ class MPC:
         optimal = optimal and status_val == _SOLVED
         return MPCSolution(useq[0].copy(), status, status_val, it, t, optimal, useq)
 
-    def _active_set(
-        self, x: np.ndarray, z: np.ndarray, y: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """Exact minimiser of 0.5 U'PU + q'U (q = F2 x) on the input box from the guess (z, y),
-        or None.
+    def _active_set(self, x: np.ndarray, z: np.ndarray, y: np.ndarray) -> bool:
+        """Exact minimiser of 0.5 U'PU + q'U (q = F2 x) on the input box from the guess (z, y):
+        True with (U, y) in ``_as_out``, or False.
 
         Primal-dual active-set iterations (Hintermueller, Ito, Kunisch 2002): with OSQP's sign
         convention (P U + q + y = 0, y >= 0 on an upper bound, y <= 0 on a lower one) the upper
         set is {y + c (U - u_max) > 0}, the lower set {y + c (U - u_min) < 0}; U is fixed on
         them, solved for on the free inputs, and y recomputed. An unchanged set is a KKT point,
-        hence the exact solution; None after ACTIVE_SET_MAX_ITER changes or a singular solve.
+        hence the exact solution; False after ACTIVE_SET_MAX_ITER changes or a singular solve.
         For a given set, U and y are affine in x (:meth:`_region`, cached per theta).
         """
-        n, x1 = self._n, self._x1
-        x1[:-1] = x
-        side = self._side(z, y)
-        key = side.tobytes()
+        self._x1[:-1] = x
+        key = self._key(z, y)
+        out = self._as_out
         for _ in range(ACTIVE_SET_MAX_ITER):
             Mb = self._regions.get(key)
             if Mb is None:
-                Mb = self._region(side, key)
+                Mb = self._region(key)
                 if Mb is None:
-                    return None
-            Uy = Mb @ x1
-            U, y = Uy[:n], Uy[n:]
-            side = self._side(U, y)
-            new = side.tobytes()
+                    return False
+            np.dot(Mb, self._x1, out=out)
+            new = self._key(self._as_U, self._as_y)
             if new == key:
-                return (U, y) if math.isfinite(Uy @ Uy) else None
+                return math.isfinite(out @ out)
             key = new
-        return None
+        return False
 
-    def _side(self, U: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Active set of (U, y) as int8: +1 where y + c (U - u_max) > 0, -1 where
-        y + c (U - u_min) < 0, else 0 (never both: c > 0 and u_min < u_max)."""
+    def _key(self, U: np.ndarray, y: np.ndarray) -> bytes:
+        """Active set of (U, y) as bytes: (t > c_hi, t < c_lo) with t = y + c U, i.e. the upper
+        set {y + c (U - u_max) > 0} then the lower set {y + c (U - u_min) < 0} (never both:
+        c > 0 and u_min < u_max)."""
         t = self._as_buf
         np.multiply(self._Pd_diag, U, out=t)
-        t += y
-        return (t > self._c_hi).view(np.int8) - (t < self._c_lo).view(np.int8)
+        np.add(t, y, out=t)
+        np.greater(t, self._c_hi, out=self._key_hi)
+        np.less(t, self._c_lo, out=self._key_lo)
+        return self._key_buf.tobytes()
 
-    def _region(self, side: np.ndarray, key: bytes) -> np.ndarray | None:
-        """[M | b] with (U, y) = M x + b stacked, for the active set ``side`` (+1 upper, -1 lower,
-        0 free): one solve with P restricted to the free inputs."""
+    def _side(self, key: bytes) -> np.ndarray:
+        """The active set ``key`` as int8: +1 upper bound, -1 lower bound, 0 free."""
+        both = np.frombuffer(key, dtype=np.int8)
+        return both[: self._n] - both[self._n :]
+
+    def _region(self, key: bytes) -> np.ndarray | None:
+        """The rows of (U, u_{N-1}, y, y_{N-1}) = [M | b] (x, 1) for the active set ``key``
+        (see :meth:`_key`): one solve with P restricted to the free inputs."""
         n, nx = self._n, self.nx
-        free = side == 0
-        fixed = ~free
+        side = self._side(key)
+        free = np.flatnonzero(side == 0)  # integer indices: take() copies faster than masks
+        fixed = np.flatnonzero(side)
         Mb = np.zeros((2 * n, nx + 1))
         M, b = Mb[:, :nx], Mb[:, nx]
         G, h = M[:n], b[:n]  # U = G x + h
         h[:] = np.where(side > 0, self._u_hi, np.where(side < 0, self._u_lo, 0.0))
-        if free.any():
-            rhs = np.empty((int(free.sum()), nx + 1))
-            rhs[:, :-1] = self._F2[free]
-            rhs[:, -1] = self._Pd[np.ix_(free, fixed)] @ h[fixed]
+        if free.size:
+            P_free = self._Pd.take(free, axis=0)
+            rhs = np.empty((free.size, nx + 1))
+            rhs[:, :-1] = self._F2.take(free, axis=0)
+            rhs[:, -1] = P_free.take(fixed, axis=1) @ h.take(fixed)
             try:
-                sol = np.linalg.solve(self._Pd[np.ix_(free, free)], -rhs)
+                sol = np.linalg.solve(P_free.take(free, axis=1), -rhs)
             except np.linalg.LinAlgError:
                 return None
             G[free] = sol[:, :-1]
             h[free] = sol[:, -1]
         M[n:] = -(self._Pd @ G + self._F2)  # y = -(P U + q), zero on the free inputs
         b[n:] = -(self._Pd @ h)
-        M[n:][free] = 0.0
-        b[n:][free] = 0.0
+        Mb[n + free] = 0.0
+        Mb = np.ascontiguousarray(Mb[self._row_order])
         if len(self._regions) >= MAX_REGIONS:
             self._regions.clear()
         self._regions[key] = Mb
