@@ -92,6 +92,20 @@ def print_status(msg) -> None:
         print(f"[{msg.strategy}] {msg.message}", flush=True)
 
 
+def page_url(settings) -> str:
+    """The labelling page's URL; beyond loopback with a token, made here if none was given."""
+    from prefmpc_human.web import is_loopback, new_token
+
+    human = settings.parameters("human")
+    host, port = str(human.get("host", "127.0.0.1")), human.get("port", 8765)
+    token = str(human.get("token", "") or "")
+    if not token and not is_loopback(host):
+        token = new_token()
+        settings.overrides.setdefault("human", {})["token"] = token
+    name = f"[{host}]" if ":" in host else host
+    return f"http://{name}:{port}/" + (f"?token={token}" if token else "")
+
+
 def main(args: argparse.Namespace) -> int:
     from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
 
@@ -112,9 +126,7 @@ def main(args: argparse.Namespace) -> int:
     mode = "one OS process per node" if args.processes else "one process, one executor"
     print(f"prefmpc run: {args.strategy}, {args.iterations} iterations, seed {args.seed}, {mode}")
     if args.labeler == "human":
-        host = settings.parameters("human").get("host", "127.0.0.1")
-        port = settings.parameters("human").get("port", 8765)
-        print(f"labelling page: http://{host}:{port}/  (or: prefmpc label --list)", flush=True)
+        print(f"labelling page: {page_url(settings)}  (or: prefmpc label --list)", flush=True)
     start = time.monotonic()
     run = run_in_processes if args.processes else run_in_process
     summary = run(settings, print_status)

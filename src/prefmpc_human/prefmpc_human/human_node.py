@@ -33,7 +33,7 @@ from prefmpc_human.messages import (
 )
 from prefmpc_human.pending import Answer, AnswerRejectedError, PendingStore, Query
 from prefmpc_human.terminal import TerminalPrompt
-from prefmpc_human.web import WebAnswer, WebServer, WebState
+from prefmpc_human.web import WebAnswer, WebServer, WebState, is_loopback, new_token
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
 from prefmpc_msgs.msg import LearnerStatus, PendingQuery
@@ -72,6 +72,9 @@ class HumanNode(GraphNode):
         self.eps = p("eps", EPS, _read_only("settling band shown on the page")).value
         host = p("host", "127.0.0.1", _read_only("interface of the page; keep it local")).value
         port = p("port", 8765, _read_only("port of the page; 0 = any free port")).value
+        token = p(
+            "token", "", _read_only("token the page requires; '' = none on loopback, else new")
+        ).value
         web = p("web", True, _read_only("serve the labelling web page")).value
         terminal = p("terminal", False, _read_only("prompt on this terminal")).value
         self.budget = p("label_budget", 0, _read_only("labels the run needs; 0 = unknown")).value
@@ -107,7 +110,9 @@ class HumanNode(GraphNode):
         if self.remind_after > 0:
             self.create_timer(min(self.remind_after, 60.0), self.on_remind)
 
-        self.web = WebServer(self.page, self.inbox, host, port) if web else None
+        if not token and not is_loopback(host):
+            token = new_token()  # beyond loopback the page is never open to all
+        self.web = WebServer(self.page, self.inbox, host, port, token or None) if web else None
         self.url = self.web.start() if self.web else ""
         self.prompt = TerminalPrompt(self.page, self.inbox) if terminal else None
         if self.prompt:

@@ -4,16 +4,29 @@ The web thread never touches rclpy (rclpy futures completed off the executor thr
 some executors). Answers go to the node through `WebServer.answers`, a thread-safe queue that a
 node timer drains; the node's verdict comes back on a concurrent.futures.Future. The node hands
 the page's state over with `publish`, and every open page gets it at once by Server-Sent Events.
+
+Access (`Guard`, `post_answer`): bound to anything other than loopback, the page requires a
+token on every request (query parameter `token` or header `X-Prefmpc-Token`); bound to
+loopback without a token, it answers only requests whose Host is a loopback name (no DNS
+rebinding). An answer is taken only by POST, as JSON, from the page's own origin (Origin or
+Referer), at most `MAX_BODY` bytes, with exactly the fields the page sends. Every refusal is a
+JSON `{"accepted": false, "reason": ...}` with its HTTP status.
 """
 
 from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import hmac
+import html
+import ipaddress
 import json
 import queue
+import re
+import secrets
 import threading
 import time
+import urllib.parse
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -22,11 +35,155 @@ from typing import Any
 import uvicorn
 from starlette.applications import Starlette
 from starlette.requests import Request
-from starlette.responses import FileResponse, JSONResponse, StreamingResponse
+from starlette.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
 from starlette.routing import Route
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from prefmpc_human.pending import CHOICES
 
 STATIC = Path(str(resources.files("prefmpc_human") / "static"))
 ANSWER_WAIT = 10.0  # seconds the page waits for the node's verdict on an answer
+MAX_BODY = 4096  # bytes of an answer request
+MAX_QUERY_ID = 256  # characters of a query id in an answer
+MAX_COMMENT = 1000  # characters of a comment
+ANSWER_FIELDS = {"query_id", "choice", "comment"}
+TOKEN_PARAM, TOKEN_HEADER = "token", "x-prefmpc-token"
+TOKEN_FORM = re.compile(r"[A-Za-z0-9_-]{16,128}")
+MAX_CONNECTIONS = 64  # open connections (event streams included) the server accepts at once
+# on every response: no caching (state, token), no Referer (the token is in the URL), no framing
+SECURITY_HEADERS = [
+    (b"cache-control", b"no-store"),
+    (b"referrer-policy", b"no-referrer"),
+    (b"x-content-type-options", b"nosniff"),
+    (b"x-frame-options", b"DENY"),
+    (b"content-security-policy", b"frame-ancestors 'none'"),
+]
+
+
+def is_loopback(host: str) -> bool:
+    """True for `localhost` and loopback addresses (127.0.0.0/8, ::1); any other name is not."""
+    name = host.strip().strip("[]").lower()
+    if name in ("localhost", "localhost."):
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
+def new_token() -> str:
+    """A fresh random token for the page (URL-safe, 192 bits)."""
+    return secrets.token_urlsafe(24)
+
+
+def check_token(token: str) -> str:
+    """`token` if it is usable (16-128 characters of A-Z a-z 0-9 _ -), else ValueError."""
+    if not TOKEN_FORM.fullmatch(token):
+        raise ValueError("the page's token must be 16-128 characters of A-Z a-z 0-9 _ -")
+    return token
+
+
+class RefusedError(Exception):
+    """A request refused, with its HTTP status and the reason shown to the client."""
+
+    def __init__(self, status: int, reason: str) -> None:
+        super().__init__(reason)
+        self.status, self.reason = status, reason
+
+    def response(self) -> JSONResponse:
+        return JSONResponse({"accepted": False, "reason": self.reason}, status_code=self.status)
+
+
+def _host_name(host_header: str) -> str:
+    """The name part of a Host header (`[::1]:80` -> `::1`, `a:80` -> `a`)."""
+    if host_header.startswith("["):
+        return host_header[1 : host_header.find("]")] if "]" in host_header else host_header
+    return host_header.rsplit(":", 1)[0] if host_header.count(":") == 1 else host_header
+
+
+class Guard:
+    """ASGI middleware in front of every route: the token or the loopback Host check, and the
+    security headers on every response."""
+
+    def __init__(self, app: ASGIApp, token: str | None) -> None:
+        self.app, self.token = app, token
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_secured(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                message["headers"] = [*message.get("headers", []), *SECURITY_HEADERS]
+            await send(message)
+
+        try:
+            self.check(Request(scope))
+        except RefusedError as refusal:
+            await refusal.response()(scope, receive, send_secured)
+            return
+        await self.app(scope, receive, send_secured)
+
+    def check(self, request: Request) -> None:
+        if self.token is None:
+            if not is_loopback(_host_name(request.headers.get("host", ""))):
+                raise RefusedError(403, "the page is served on loopback only: wrong Host")
+            return
+        given = request.query_params.get(TOKEN_PARAM) or request.headers.get(TOKEN_HEADER)
+        if given is None:
+            raise RefusedError(401, "a token is required (?token=... or X-Prefmpc-Token)")
+        if not hmac.compare_digest(given.encode(), self.token.encode()):
+            raise RefusedError(403, "wrong token")
+
+
+def same_origin(request: Request) -> None:
+    """Refuse a request that a browser sent from another origin (CSRF), or did not say whence."""
+    own = f"{request.url.scheme}://{request.headers.get('host', '')}"
+    site = request.headers.get("sec-fetch-site")
+    if site is not None and site not in ("same-origin", "none"):
+        raise RefusedError(403, f"cross-origin request refused (Sec-Fetch-Site: {site})")
+    origin = request.headers.get("origin")
+    if origin is None and "referer" in request.headers:
+        parts = urllib.parse.urlsplit(request.headers["referer"])
+        origin = f"{parts.scheme}://{parts.netloc}"
+    if origin is None:
+        raise RefusedError(403, "an answer needs an Origin (or Referer) header of the page")
+    if origin != own:
+        raise RefusedError(403, f"cross-origin request refused (Origin {origin!r}, not {own!r})")
+
+
+async def read_body(request: Request) -> bytes:
+    """The request body, refused beyond MAX_BODY bytes (declared or streamed)."""
+    declared = request.headers.get("content-length")
+    if declared is not None and (not declared.isdigit() or int(declared) > MAX_BODY):
+        raise RefusedError(413, f"request body over {MAX_BODY} bytes")
+    body = b""
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_BODY:
+            raise RefusedError(413, f"request body over {MAX_BODY} bytes")
+    return body
+
+
+def parse_answer(body: bytes) -> tuple[str, str, str]:
+    """query_id, choice, comment of an answer request, or RefusedError(400) with the reason."""
+    try:
+        data = json.loads(body)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RefusedError(400, f"the body is not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise RefusedError(400, "the body must be a JSON object")
+    if unknown := sorted(set(data) - ANSWER_FIELDS):
+        raise RefusedError(400, f"unknown fields {unknown}")
+    query_id, choice, comment = data.get("query_id"), data.get("choice"), data.get("comment", "")
+    if not isinstance(query_id, str) or not 0 < len(query_id) <= MAX_QUERY_ID:
+        raise RefusedError(400, f"query_id must be a string of 1-{MAX_QUERY_ID} characters")
+    if choice not in CHOICES:
+        raise RefusedError(400, f"choice must be one of {list(CHOICES)}")
+    if not isinstance(comment, str) or len(comment) > MAX_COMMENT:
+        raise RefusedError(400, f"comment must be a string of at most {MAX_COMMENT} characters")
+    return query_id, choice, comment
 
 
 @dataclass
@@ -83,11 +240,14 @@ class WebState:
         return self.get()
 
 
-def make_app(state: WebState, answers: queue.SimpleQueue) -> Starlette:
-    """The page, plotly.js, the state as JSON, its live stream, and the answer endpoint."""
+def make_app(state: WebState, answers: queue.SimpleQueue, token: str | None = None) -> ASGIApp:
+    """The page, plotly.js, the state as JSON, its live stream, and the answer endpoint, behind
+    the Guard (`token`: required on every request; None: loopback Host only)."""
+    token_query = "" if token is None else f"?{TOKEN_PARAM}={urllib.parse.quote(token)}"
+    page = (STATIC / "index.html").read_text().replace("{{token_query}}", html.escape(token_query))
 
-    async def index(request: Request) -> FileResponse:
-        return FileResponse(STATIC / "index.html")
+    async def index(request: Request) -> HTMLResponse:
+        return HTMLResponse(page)
 
     async def app_js(request: Request) -> FileResponse:
         return FileResponse(STATIC / "app.js", media_type="text/javascript")
@@ -108,24 +268,23 @@ def make_app(state: WebState, answers: queue.SimpleQueue) -> Starlette:
         return StreamingResponse(stream(), media_type="text/event-stream")
 
     async def post_answer(request: Request) -> JSONResponse:
-        body = await request.json()
+        try:
+            same_origin(request)
+            content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
+            if content_type != "application/json":
+                raise RefusedError(415, "an answer must be sent as application/json")
+            query_id, choice, comment = parse_answer(await read_body(request))
+        except RefusedError as refusal:
+            return refusal.response()
         verdict: concurrent.futures.Future = concurrent.futures.Future()
-        answers.put(
-            WebAnswer(
-                str(body.get("query_id", "")),
-                str(body.get("choice", "")),
-                str(body.get("comment", "")),
-                "human:web",
-                verdict,
-            )
-        )
+        answers.put(WebAnswer(query_id, choice, comment, "human:web", verdict))
         try:
             accepted, reason = await asyncio.wait_for(asyncio.wrap_future(verdict), ANSWER_WAIT)
         except TimeoutError:
             accepted, reason = False, f"the node did not take the answer within {ANSWER_WAIT} s"
         return JSONResponse({"accepted": accepted, "reason": reason})
 
-    return Starlette(
+    app = Starlette(
         routes=[
             Route("/", index),
             Route("/app.js", app_js),
@@ -135,14 +294,32 @@ def make_app(state: WebState, answers: queue.SimpleQueue) -> Starlette:
             Route("/api/answer", post_answer, methods=["POST"]),
         ]
     )
+    return Guard(app, token)
 
 
 class WebServer:
-    """uvicorn serving the page on `host:port` (port 0: any free one) in a daemon thread."""
+    """uvicorn serving the page on `host:port` (port 0: any free one) in a daemon thread.
 
-    def __init__(self, state: WebState, answers: queue.SimpleQueue, host: str, port: int):
+    `token`: required on every request; None only on loopback (ValueError otherwise)."""
+
+    def __init__(
+        self,
+        state: WebState,
+        answers: queue.SimpleQueue,
+        host: str,
+        port: int,
+        token: str | None = None,
+    ):
+        if token is None and not is_loopback(host):
+            raise ValueError(f"the page on {host!r} (not loopback) needs a token")
+        self.token = None if token is None else check_token(token)
         config = uvicorn.Config(
-            make_app(state, answers), host=host, port=port, log_level="warning", lifespan="off"
+            make_app(state, answers, self.token),
+            host=host,
+            port=port,
+            log_level="warning",
+            lifespan="off",
+            limit_concurrency=MAX_CONNECTIONS,
         )
         self.server = uvicorn.Server(config)  # in a thread it leaves signals to the node
         self.thread = threading.Thread(target=self.server.run, name="prefmpc-web", daemon=True)
@@ -157,7 +334,9 @@ class WebServer:
                 raise RuntimeError(f"the web page did not start on {self.host} (see the log)")
             time.sleep(0.01)
         port = self.server.servers[0].sockets[0].getsockname()[1]
-        return f"http://{self.host}:{port}/"
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        query = "" if self.token is None else f"?{TOKEN_PARAM}={self.token}"
+        return f"http://{host}:{port}/{query}"
 
     def stop(self) -> None:
         self.server.should_exit = True

@@ -39,13 +39,15 @@ def compare_request(query_id: str, seed: int = 1) -> Compare.Request:
     )
 
 
-def human_node(context, store: Path, web: bool = False) -> HumanNode:
-    """A human node on `context` with its store at `store` and, if `web`, a page on a free port."""
+def human_node(context, store: Path, web: bool = False, **params) -> HumanNode:
+    """A human node on `context` with its store at `store` and, if `web`, a page on a free port
+    (`params`: more parameter overrides)."""
     overrides = [
         Parameter("store", value=str(store)),
         Parameter("web", value=web),
         Parameter("port", value=0),
         Parameter("label_budget", value=5),
+        *(Parameter(name, value=value) for name, value in params.items()),
     ]
     return HumanNode(context=context, parameter_overrides=overrides)
 

@@ -96,3 +96,30 @@ def test_a_click_on_the_page_is_the_label_the_learner_receives(
         browser.find_element(By.TAG_NAME, "body").send_keys("t")
         assert _wait_done(second).preferred == Compare.Response.TIE
     assert list(human.store.answered) == ["web-q1", "web-q2"]
+
+
+def test_with_a_token_the_page_works_and_without_it_shows_nothing(
+    executor, ros_context, tmp_path, browser
+):
+    token = "browser-test-token-0123456789"
+    human = human_node(ros_context, tmp_path / "q.jsonl", web=True, token=token)
+    learner = Learner(ros_context)
+    executor.add_node(human)
+    executor.add_node(learner)
+    assert human.url.endswith(f"/?token={token}")
+    spin_until(executor, learner.compare.service_is_ready)
+    asked = learner.ask("tok-q1")
+    spin_until(executor, lambda: "tok-q1" in human.store.pending)
+
+    with Spinner(executor):
+        browser.get(human.url.split("?")[0])
+        assert "a token is required" in browser.find_element(By.TAG_NAME, "body").text
+        browser.get(human.url)  # the events stream and the answer carry the token
+        wait = WebDriverWait(browser, 20)
+        wait.until(ec.text_to_be_present_in_element((By.ID, "query-id"), "tok-q1"))
+        browser.find_element(By.ID, "answer-first").click()
+        response = _wait_done(asked)
+    assert (response.preferred, response.answered_by) == (
+        Compare.Response.PREFER_FIRST,
+        "human:web",
+    )

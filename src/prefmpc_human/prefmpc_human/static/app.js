@@ -2,6 +2,9 @@
 "use strict";
 
 let current = null;
+// the page's token (served beyond loopback), sent back with every request
+const TOKEN = new URLSearchParams(location.search).get("token");
+const TOKEN_QUERY = TOKEN ? `?token=${encodeURIComponent(TOKEN)}` : "";
 
 function traces(series, t0, kind) {
   return series.map((values, i) => ({
@@ -82,7 +85,8 @@ async function answer(choice) {
   if (!current) return;
   const comment = document.getElementById("comment");
   const reply = await fetch("/api/answer", {
-    method: "POST", headers: { "Content-Type": "application/json" },
+    method: "POST",
+    headers: { "Content-Type": "application/json", ...(TOKEN ? { "X-Prefmpc-Token": TOKEN } : {}) },
     body: JSON.stringify({ query_id: current.query_id, choice: choice, comment: comment.value }),
   }).then((r) => r.json());
   document.getElementById("reason").textContent = reply.accepted ? "" : reply.reason;
@@ -99,4 +103,4 @@ document.addEventListener("keydown", (event) => {
   answer(KEYS[event.key]);
 });
 
-new EventSource("/api/events").onmessage = (event) => render(JSON.parse(event.data));
+new EventSource(`/api/events${TOKEN_QUERY}`).onmessage = (event) => render(JSON.parse(event.data));
