@@ -4,8 +4,8 @@ Run ``python bench/bench_human.py [--queries N]`` with a private ROS_DOMAIN_ID. 
 runs in its own process, as `prefmpc run --labeler human` starts it; in this process a stand-in
 learner asks the next query as soon as a label arrives, and a scripted person answers each query
 on /prefmpc/answer the moment it appears on /prefmpc/pending. The figure is the time from
-sending an answer to receiving the next PendingQuery: answer stored (fsync), Compare response,
-next Compare request, query stored (fsync), published. Target: median <= 0.3 s.
+sending an answer to receiving the PendingSet with the next query: answer stored (fsync),
+Compare response, next Compare request, query stored (fsync), published. Target: median <= 0.3 s.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from prefmpc_msgs.msg import PendingQuery, Trajectory
+from prefmpc_msgs.msg import PendingSet, Trajectory
 from prefmpc_msgs.srv import Answer, Compare
 from prefmpc_plant import graph
 from prefmpc_plant.model import DEFAULT_PLANT
@@ -60,7 +60,7 @@ class Bench(Node):
         self.compare = self.create_client(Compare, graph.COMPARE_SERVICE)
         self.answer = self.create_client(Answer, graph.ANSWER_SERVICE)
         self.create_subscription(
-            PendingQuery, graph.PENDING_TOPIC, self.on_pending, graph.PENDING_QOS
+            PendingSet, graph.PENDING_TOPIC, self.on_pending, graph.PENDING_QOS
         )
         self.queries, self.asked, self.labels = queries, 0, 0
         self.answered: set[str] = set()
@@ -78,15 +78,16 @@ class Bench(Node):
         if self.asked < self.queries:
             self.ask_next()
 
-    def on_pending(self, msg: PendingQuery) -> None:
-        if not msg.query_id or msg.query_id in self.answered:
+    def on_pending(self, msg: PendingSet) -> None:
+        fresh = [q.query_id for q in msg.queries if q.query_id not in self.answered]
+        if not fresh:
             return
         now = time.perf_counter()
         if self.sent_at is not None:
             self.latencies.append(now - self.sent_at)
-        self.answered.add(msg.query_id)
+        self.answered.add(fresh[0])
         self.sent_at = time.perf_counter()
-        self.answer.call_async(Answer.Request(query_id=msg.query_id, choice=Answer.Request.FIRST))
+        self.answer.call_async(Answer.Request(query_id=fresh[0], choice=Answer.Request.FIRST))
 
 
 def run(queries: int) -> list[float]:

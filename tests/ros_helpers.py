@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -17,6 +18,7 @@ MESSAGE_TYPES = (
     "ObjectiveParams",
     "Trajectory",
     "PendingQuery",
+    "PendingSet",
     "LearnerStatus",
 )
 SERVICE_TYPES = ("Compare", "Answer", "ResetEpisode")
@@ -62,6 +64,10 @@ def fill(msg: Any, seed: int = 0) -> Any:
             setattr(msg, name, (seed + index) % 4)
         elif kind.startswith(("int", "uint")):
             setattr(msg, name, 1 + seed * 31 + index)
+        elif kind.startswith("sequence<") and "/" in kind and "," not in kind:  # of messages
+            package, _, type_name = kind[len("sequence<") : -1].partition("/")
+            item = getattr(importlib.import_module(f"{package}.msg"), type_name)
+            setattr(msg, name, [fill(item(), seed + index + k + 1) for k in range(2)])
         elif kind.startswith("sequence<"):
             continue  # bounded sequences of messages (service events) are filled by the test
         else:

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectiveParams.msg"
   "msg/Trajectory.msg"
   "msg/PendingQuery.msg"
+  "msg/PendingSet.msg"
   "msg/LearnerStatus.msg"
   "srv/Compare.srv"
   "srv/Answer.srv"

@@ -1,8 +1,10 @@
 """The human node: serves /prefmpc/compare like the oracle, but a person gives the answer.
 
-Each query goes into the durable pending set (`pending.PendingStore`) and out on
-/prefmpc/pending; its Compare request is answered when the person's answer is stored, from
-/prefmpc/answer, the web page or the terminal prompt. The Compare handler is an `async def` that
+Each query goes into the durable pending set (`pending.PendingStore`); the whole set goes out on
+/prefmpc/pending as one PendingSet (latched, depth 1: the latest message is the current state,
+also for a late subscriber), and the page shows the same snapshot. A query's Compare request is
+answered when the person's answer is stored, from /prefmpc/answer, the web page or the terminal
+prompt. The Compare handler is an `async def` that
 awaits an rclpy Future, so the executor is never blocked and any number of queries may wait.
 rclpy's EventsExecutor does not await async service handlers (ros2/rclpy#1473): this node runs
 on a SingleThreadedExecutor, in its own process (`main`, as `prefmpc run --labeler human` starts
@@ -27,7 +29,7 @@ from rclpy.task import Future
 from prefmpc_human.messages import (
     choice_name,
     fill_response,
-    pending_message,
+    pending_set_message,
     plot_series,
     trajectory_record,
 )
@@ -36,7 +38,7 @@ from prefmpc_human.terminal import TerminalPrompt
 from prefmpc_human.web import WebAnswer, WebServer, WebState, is_loopback, new_token
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
-from prefmpc_msgs.msg import LearnerStatus, PendingQuery
+from prefmpc_msgs.msg import LearnerStatus, PendingSet
 from prefmpc_msgs.srv import Answer as AnswerSrv
 from prefmpc_msgs.srv import Compare
 from prefmpc_plant import graph
@@ -91,9 +93,8 @@ class HumanNode(GraphNode):
         self.inbox: queue.SimpleQueue[WebAnswer] = queue.SimpleQueue()
         self.page = WebState()
 
-        self.pending_pub = self.create_publisher(
-            PendingQuery, graph.PENDING_TOPIC, graph.PENDING_QOS
-        )
+        self.pending_pub = self.create_publisher(PendingSet, graph.PENDING_TOPIC, graph.PENDING_QOS)
+        self.pending_revision = 0
         # reentrant: a waiting Compare coroutine must not hold back the next request
         self.compare_srv = self.create_service(
             Compare, graph.COMPARE_SERVICE, self.on_compare, callback_group=ReentrantCallbackGroup()
@@ -205,12 +206,17 @@ class HumanNode(GraphNode):
         return True, ""
 
     def publish_pending(self) -> None:
-        """The whole pending set on /prefmpc/pending (an empty query_id: nothing pending)."""
-        pending, answered = len(self.store.pending), len(self.store.answered)
-        for query in self.store.pending.values():
-            self.pending_pub.publish(pending_message(query, pending, answered))
-        if not pending:
-            self.pending_pub.publish(PendingQuery(pending_count=0, answered_count=answered))
+        """The whole pending set, as one message on /prefmpc/pending, and on the page."""
+        self.pending_revision += 1
+        self.pending_pub.publish(
+            pending_set_message(
+                list(self.store.pending.values()),
+                len(self.store.answered),
+                self.store.skips,
+                self.pending_revision,
+                time.time(),
+            )
+        )
         self.page.publish(self.page_state())
 
     def page_state(self) -> dict[str, Any]:

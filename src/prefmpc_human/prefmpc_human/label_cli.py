@@ -2,7 +2,8 @@
 
 `prefmpc label QUERY_ID first|second|tie|skip [--comment TEXT]` calls /prefmpc/answer and
 exits 0 when the answer was stored, 1 with the reason when it was refused, 2 when no human node
-answered within --timeout. `prefmpc label --list` prints the pending queries.
+answered within --timeout. `prefmpc label --list` prints the pending queries: the latest
+PendingSet on /prefmpc/pending (latched), which is the whole current set.
 """
 
 from __future__ import annotations
@@ -16,11 +17,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from prefmpc_human.pending import CHOICES
-from prefmpc_msgs.msg import PendingQuery
+from prefmpc_msgs.msg import PendingSet
 from prefmpc_msgs.srv import Answer
 from prefmpc_plant import graph
-
-LIST_SETTLE = 0.5  # seconds to keep reading /prefmpc/pending after its first message
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -75,22 +74,21 @@ def answer(executor: SingleThreadedExecutor, node: Node, args: argparse.Namespac
 
 
 def list_pending(executor: SingleThreadedExecutor, node: Node, timeout: float) -> int:
-    """Print the latest pending set (the node republishes it whole on every change)."""
-    seen: list[PendingQuery] = []
-    node.create_subscription(PendingQuery, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
+    """Print the current pending set: the first (latched) message is the whole of it."""
+    seen: list[PendingSet] = []
+    node.create_subscription(PendingSet, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
     clock = node.get_clock()
     deadline = clock.now().nanoseconds + timeout * 1e9
     while not seen and clock.now().nanoseconds < deadline:
         executor.spin_once(timeout_sec=0.05)
-    settle = clock.now().nanoseconds + LIST_SETTLE * 1e9
-    while clock.now().nanoseconds < settle:
-        executor.spin_once(timeout_sec=0.05)
     if not seen:
         print(f"nothing on {graph.PENDING_TOPIC} within {timeout} s", file=sys.stderr)
         return 2
-    count = seen[-1].pending_count
-    latest = seen[len(seen) - count :] if count else []
-    print(f"{count} pending, {seen[-1].answered_count} answered")
-    for msg in latest:
+    latest = seen[-1]
+    print(
+        f"{latest.pending_count} pending, {latest.answered_count} answered, "
+        f"{latest.skip_count} skipped"
+    )
+    for msg in latest.queries:
         print(f"{msg.query_id}\t{msg.first.controller} vs {msg.second.controller}")
     return 0

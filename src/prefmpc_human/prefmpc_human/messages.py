@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from prefmpc_human.pending import CHOICES, Answer, Query
-from prefmpc_msgs.msg import PendingQuery
+from prefmpc_msgs.msg import PendingQuery, PendingSet
 from prefmpc_msgs.msg import Trajectory as TrajectoryMsg
 from prefmpc_msgs.srv import Compare
 from prefmpc_plant.messages import duration_message, time_message
@@ -36,7 +36,7 @@ def trajectory_from_record(record: dict[str, Any]) -> TrajectoryMsg:
 
 
 def pending_message(query: Query, pending: int, answered: int) -> PendingQuery:
-    """The /prefmpc/pending message of one query, with the set's counts."""
+    """One query of the pending set, with the set's counts."""
     msg = PendingQuery(
         query_id=query.query_id,
         first=trajectory_from_record(query.first),
@@ -45,6 +45,21 @@ def pending_message(query: Query, pending: int, answered: int) -> PendingQuery:
         answered_count=answered,
     )
     msg.header.stamp = time_message(query.received)
+    return msg
+
+
+def pending_set_message(
+    queries: list[Query], answered: int, skips: int, revision: int, stamp: float
+) -> PendingSet:
+    """The /prefmpc/pending message: every pending query (oldest first) and the counts."""
+    msg = PendingSet(
+        revision=revision,
+        queries=[pending_message(query, len(queries), answered) for query in queries],
+        pending_count=len(queries),
+        answered_count=answered,
+        skip_count=skips,
+    )
+    msg.header.stamp = time_message(stamp)
     return msg
 
 

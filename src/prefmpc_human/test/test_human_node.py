@@ -3,10 +3,13 @@ learner, bad answers are refused with the reason, and restarts lose and repeat n
 
 from __future__ import annotations
 
+import time
+
 import pytest
+from rclpy.node import Node
 
 from human_helpers import Learner, compare_request, human_node
-from prefmpc_msgs.msg import PendingQuery
+from prefmpc_msgs.msg import PendingSet
 from prefmpc_msgs.srv import Answer, Compare
 from prefmpc_plant import graph
 from ros_helpers import spin_until
@@ -28,16 +31,17 @@ def graph_nodes(executor, ros_context, tmp_path):
 
 def test_many_queries_wait_and_each_answer_reaches_its_request(executor, graph_nodes):
     human, learner = graph_nodes
-    seen: list[PendingQuery] = []
-    learner.create_subscription(PendingQuery, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
+    seen: list[PendingSet] = []
+    learner.create_subscription(PendingSet, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
     futures = {qid: learner.ask(qid) for qid in ("q1", "q2", "q3")}
     spin_until(executor, lambda: len(human.store.pending) == 3)
-    spin_until(executor, lambda: any(m.query_id == "q3" for m in seen))
+    spin_until(executor, lambda: seen and seen[-1].pending_count == 3)
     assert not any(f.done() for f in futures.values())  # waiting for a person, not blocked
-    last = next(m for m in reversed(seen) if m.query_id == "q3")
+    last = seen[-1]
+    assert [q.query_id for q in last.queries] == ["q1", "q2", "q3"]
     assert (last.pending_count, last.answered_count) == (3, 0)
-    assert last.first.controller == "c_a"
-    assert last.second.controller == "c_b"
+    assert last.queries[2].first.controller == "c_a"
+    assert last.queries[2].second.controller == "c_b"
 
     for qid, choice in (("q2", Answer.Request.SECOND), ("q1", Answer.Request.TIE)):
         reply = _result(executor, learner.reply(qid, choice, f"why {qid}"))
@@ -130,3 +134,42 @@ def test_restart_resumes_pending_and_never_asks_an_answered_query(executor, ros_
     assert _result(executor, learner.reply("c", Answer.Request.TIE)).accepted
     assert _result(executor, again["c"]).preferred == Compare.Response.TIE
     assert sorted(human.store.answered) == ["a", "b", "c"]
+
+
+def _late_subscriber(executor, context) -> PendingSet:
+    """What a subscriber that starts now gets on /prefmpc/pending: one message, the latest."""
+    late = Node("late_subscriber", context=context)
+    executor.add_node(late)
+    seen: list[PendingSet] = []
+    late.create_subscription(PendingSet, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
+    try:
+        spin_until(executor, lambda: seen)
+        end = time.monotonic() + 0.3  # nothing older follows the latest
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        assert len(seen) == 1
+        return seen[0]
+    finally:
+        executor.remove_node(late)
+        late.destroy_node()
+
+
+def test_a_late_subscriber_gets_the_current_pending_set_only(executor, graph_nodes, ros_context):
+    human, learner = graph_nodes
+    empty = _late_subscriber(executor, ros_context)  # before any query: a set, empty
+    assert (list(empty.queries), empty.pending_count, empty.answered_count) == ([], 0, 0)
+    futures = {qid: learner.ask(qid) for qid in ("a", "b", "c", "d")}
+    spin_until(executor, lambda: len(human.store.pending) == 4)
+    for qid, choice in (("b", Answer.Request.FIRST), ("a", Answer.Request.SKIP)):
+        assert _result(executor, learner.reply(qid, choice)).accepted
+    spin_until(executor, futures["a"].done)
+    now = _late_subscriber(executor, ros_context)
+    assert [q.query_id for q in now.queries] == ["c", "d"]  # answered and skipped ones are gone
+    assert (now.pending_count, now.answered_count, now.skip_count) == (2, 1, 1)
+    assert now.revision == human.pending_revision
+    assert now.queries[0].first == compare_request("c").first
+    # answering what the late subscriber shows is accepted
+    for query in now.queries:
+        assert _result(executor, learner.reply(query.query_id, Answer.Request.TIE)).accepted
+    done = _late_subscriber(executor, ros_context)
+    assert (list(done.queries), done.pending_count, done.answered_count) == ([], 0, 3)

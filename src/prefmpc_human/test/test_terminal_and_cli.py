@@ -75,11 +75,13 @@ def test_prefmpc_label_answers_lists_and_reports_refusals(executor, ros_context,
     future = learner.ask("cli-q")
     spin_until(executor, lambda: "cli-q" in human.store.pending)
     with Spinner(executor):
-        assert label_cli.main(_label_args("--list")) == 0
-        assert "cli-q\tc_a vs c_b" in capsys.readouterr().out
+        assert label_cli.main(_label_args("--list")) == 0  # a late subscriber: the latest set
+        assert capsys.readouterr().out == "1 pending, 0 answered, 0 skipped\ncli-q\tc_a vs c_b\n"
         assert label_cli.main(_label_args("cli-q", "first", "--comment", "cli")) == 0
         assert label_cli.main(_label_args("cli-q", "second")) == 1
         assert "refused: already answered" in capsys.readouterr().err
+        assert label_cli.main(_label_args("--list")) == 0
+        assert capsys.readouterr().out == "0 pending, 1 answered, 0 skipped\n"
     spin_until(executor, future.done)
     response = future.result()
     assert (response.preferred, response.answered_by, response.comment) == (

@@ -1,5 +1,5 @@
-# A preference query waiting for a person, published by the human node on /prefmpc/pending
-# (reliable, transient-local) whenever the pending set changes.
+# A preference query waiting for a person: one entry of PendingSet, which the human node publishes
+# on /prefmpc/pending whenever the pending set changes.
 std_msgs/Header header                 # stamp: when the query was received
 string query_id                        # unique id; answer it with /prefmpc/answer
 prefmpc_msgs/Trajectory first          # trajectory shown first (left)

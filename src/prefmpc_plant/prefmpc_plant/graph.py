@@ -41,10 +41,11 @@ LATCHED_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-# Pending preference queries: a late web page or labeller must see all of them.
+# Pending preference queries: one PendingSet message holds all of them, so the latest message is
+# the current state, and a late web page or labeller gets exactly that one.
 PENDING_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
+    depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
