@@ -8,7 +8,10 @@ rosbags' own rosbag2 Writer (StoragePlugin.MCAP) writes, plus what rosbag2 adds 
 in the channel metadata, the `_0` file suffix, the `rosbag2` metadata record in the .mcap).
 
 A killed process must leave a readable file: every `flush_period` seconds of wall time the
-current chunk is closed, written and fsynced, so at most the last period of messages is lost.
+current chunk is closed and written to the OS, so at most the last period of messages is lost;
+a background thread then fsyncs the file (a crash of the machine loses at most the chunks
+written since its last fsync), so that the writer never waits for the disk (an fsync took up
+to ~20 ms on the development VM, stalling the one-process graph by as much).
 Such a file has no summary or footer and no metadata.yaml: mcap's `NonSeekingReader` reads it
 linearly (`iter_messages(log_time_order=False)`, up to an `EndOfFile` at the cut), while
 rosbags' AnyReader and mcap's seeking reader refuse it (see test_bag_writer.py).
@@ -17,6 +20,7 @@ rosbags' AnyReader and mcap's seeking reader refuse it (see test_bag_writer.py).
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Sequence
 from io import StringIO
@@ -83,6 +87,9 @@ class BagWriter:
         self._end_ns = 0
         self._last_flush = time.monotonic()
         self.closed = False
+        self._sync_wanted = threading.Event()
+        self._syncer = threading.Thread(target=self._sync_loop, name="bag-fsync", daemon=True)
+        self._syncer.start()
 
     def add_topic(
         self,
@@ -148,10 +155,20 @@ class BagWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Close the current chunk and put it on disk: a kill after this loses none of it."""
+        """Close the current chunk and write it to the OS: a kill after this loses none of it;
+        the fsync follows in the background."""
         self._mcap.flush()
-        os.fsync(self._file.fileno())
+        self._sync_wanted.set()
         self._last_flush = time.monotonic()
+
+    def _sync_loop(self) -> None:
+        fd = self._file.fileno()
+        while True:
+            self._sync_wanted.wait()
+            if self.closed:
+                return
+            self._sync_wanted.clear()  # before the fsync: a later flush asks for another one
+            os.fsync(fd)
 
     def metadata(self) -> dict[str, Any]:
         """The `rosbag2_bagfile_information` of metadata.yaml, as rosbags writes version 9."""
@@ -188,6 +205,8 @@ class BagWriter:
         if self.closed:
             return
         self.closed = True
+        self._sync_wanted.set()
+        self._syncer.join()
         info = self.metadata()
         self._mcap.flush()
         # rosbag2 rebuilds a bag's metadata from this record when metadata.yaml is missing.

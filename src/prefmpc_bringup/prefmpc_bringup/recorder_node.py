@@ -5,9 +5,17 @@ for the prefmpc graph: it subscribes to the graph's topics and to the service in
 topics (`/<service>/_service_event`) as they appear, stores the CDR bytes as received (no
 deserialization), and writes them with `BagWriter`.
 
-Times: a message's log time (and publish time) is its wall-clock receive time, taken in the
-callback, so a bag plays back at real speed even when the graph runs on simulated time
-(`use_sim_time`); the sim time of a message is in its own header stamp.
+No executor waits on the recorded subscriptions: a steady timer drains them every
+`drain_period` (0.05 s), taking every queued message of every topic, in the order of their
+receive times. A callback per message would cost the one-process graph three executor
+callbacks per lockstep tick (/clock, /plant/state, /mpc/control) and a dozen more entities in
+the wait set it rebuilds on every wait; drained, a tick costs the recorder ~10 us per message
+(`bench/bench_graph.py`). Queues are QUEUE_DEPTH deep, so a topic keeps up to 20,000 msg/s.
+
+Times: a message's log time is its wall-clock receive time as the middleware stamped it on
+arrival, its publish time the publisher's send time (as rosbag2 records them), so a bag plays
+back at real speed even when the graph runs on simulated time (`use_sim_time`); the sim time of
+a message is in its own header stamp.
 """
 
 from __future__ import annotations
@@ -15,13 +23,16 @@ from __future__ import annotations
 import signal
 import sys
 import time
+from collections.abc import Iterator
 from functools import partial
+from operator import itemgetter
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import (
     DurabilityPolicy,
@@ -30,6 +41,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rosbags.interfaces import (
     Qos,
@@ -59,7 +71,7 @@ GRAPH_TOPICS = [
 ]
 DISCOVERED_NAMESPACES = ("/plant/", "/mpc/", "/learner/", "/prefmpc/")
 SERVICE_EVENT_SUFFIX = "/_service_event"
-# Deep enough that a lockstep burst is not dropped while the executor writes a chunk.
+# Deep enough that a lockstep burst is not dropped between two drains or while a chunk is written.
 QUEUE_DEPTH = 1000
 
 
@@ -104,7 +116,9 @@ class Recorder(GraphNode):
     """Records the graph's topics into the bag folder `output`; the bag is closed on destroy.
 
     Topics are subscribed when they appear in the graph with a publisher (their type and QoS
-    come from it), so the discovery check runs at start and then every `flush_period`.
+    come from it), so the discovery check runs at start and then every `flush_period`. The
+    recorded subscriptions are hidden from executors (:attr:`subscriptions`): the drain timer
+    takes their messages (:meth:`drain`), and destroying the node drains them a last time.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -143,16 +157,38 @@ class Recorder(GraphNode):
                 read_only=True,
             ),
         ).value
+        drain_period = self.declare_parameter(
+            "drain_period",
+            0.05,
+            ParameterDescriptor(
+                description="seconds of wall time between two drains of the recorded topics' "
+                "queues (a killed recorder also loses what is queued)",
+                read_only=True,
+            ),
+        ).value
         if not output:
             raise ValueError("parameter 'output' (the bag folder to write) is required")
+        self.flush_period = flush_period
         self.bag = BagWriter(output, flush_period=flush_period)
         self.channels: dict[str, int] = {}  # topic -> bag channel id
         self._skipped: set[str] = set()
+        self._drained: list[tuple[Subscription, int]] = []  # (subscription, bag channel id)
+        self._drained_ids: set[int] = set()
+        self._last_check = time.monotonic()
         # Wall-clock timer: with use_sim_time a /clock-driven timer would not flush on time.
         self.timer = self.create_timer(
-            flush_period, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            min(drain_period, flush_period),
+            self.on_timer,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
         )
         self.subscribe_new_topics()
+
+    @property
+    def subscriptions(self) -> Iterator[Subscription]:
+        """The subscriptions executors wait on: not the recorded ones, which `drain` takes."""
+        if len(self._drained_ids) == len(self._subscriptions):  # asked on every wait
+            return iter(())
+        return (s for s in super().subscriptions if id(s) not in self._drained_ids)
 
     def wants(self, topic: str) -> bool:
         if topic in self.topics:
@@ -164,8 +200,31 @@ class Recorder(GraphNode):
         )
 
     def on_timer(self) -> None:
-        self.bag.flush()
-        self.subscribe_new_topics()
+        self.drain()
+        if time.monotonic() - self._last_check >= self.flush_period:
+            self._last_check = time.monotonic()
+            self.bag.flush()
+            self.subscribe_new_topics()
+
+    def drain(self) -> int:
+        """Write every message queued on the recorded topics, in receive-time order; returns
+        how many."""
+        batch = []
+        for sub, channel in self._drained:
+            handle = sub.handle
+            try:
+                with handle:
+                    while (taken := handle.take_message(sub.msg_type, True)) is not None:
+                        data, info = taken
+                        batch.append((info["received_timestamp"], channel, data, info))
+            except InvalidHandle:  # destroyed meanwhile
+                continue
+        batch.sort(key=itemgetter(0))
+        now = time.time_ns()
+        for received, channel, data, info in batch:
+            # 0: a middleware that does not stamp; then the time of the drain.
+            self.bag.write(channel, data, received or now, info["source_timestamp"] or None)
+        return len(batch)
 
     def subscribe_new_topics(self) -> None:
         """Add a bag channel and a raw subscription for every wanted topic that has appeared."""
@@ -190,21 +249,27 @@ class Recorder(GraphNode):
                 self._skipped.add(topic)
                 continue
             self.channels[topic] = channel
-            self.create_subscription(
+            sub = self.create_subscription(
                 msg_class,
                 topic,
                 partial(self.on_message, channel),
                 subscription_qos(publishers),
                 raw=True,
             )
+            self._drained.append((sub, channel))
+            self._drained_ids.add(id(sub))
             self.get_logger().info(f"recording {topic} [{ros_type}]")
 
     def on_message(self, channel: int, data: bytes) -> None:
-        # No (msg, info) callback for the middleware's stamps: rclpy 7.1.6's EventsExecutor
-        # fails on those with "SystemError: null argument to internal routine".
+        """Only if an executor calls it (the recorded subscriptions are hidden from them)."""
         self.bag.write(channel, data, time.time_ns())
 
     def destroy_node(self) -> None:
+        if not self.bag.closed:
+            try:
+                self.drain()
+            except Exception as error:  # closing the bag matters more
+                self.get_logger().error(f"last drain failed: {error}")
         super().destroy_node()
         self.bag.close()
 
