@@ -31,6 +31,7 @@ from prefmpc_plant import graph
 from prefmpc_plant.graph_node import GraphNode
 
 FINAL_SPIN = 0.5  # s the graph keeps running after the learner finished, for the recorder
+TYPE_DESCRIPTION_PARAM = "start_type_description_service"  # rclpy's switch of that service
 # node name -> its class, for running it in this process
 NODE_CLASSES = {
     "plant": "prefmpc_plant.plant_node:PlantNode",
@@ -69,10 +70,12 @@ class RunSettings:
     record: bool = True
     executor: str = "single"
     parameter_services: bool = False
-    """One-process mode: give each node rclpy's six parameter services (``ros2 param``). Off by
-    default: the nodes read their parameters once at start, and 36 more services in the one
-    executor's wait set cost about a fifth of its tick rate (README, Benchmarks). Nodes run
-    with ``--processes`` or by the launch file always have them."""
+    """One-process mode: give each node rclpy's six parameter services (``ros2 param``) and its
+    type-description service (``~/get_type_description``). Off by default: the nodes read their
+    parameters once at start, and every service is one more entity in the wait set that the one
+    executor rebuilds on each of its ~2 waits per lockstep tick (36 parameter services cost
+    about a fifth of the tick rate; README, Benchmarks). Nodes run with ``--processes`` or by
+    the launch file always have them."""
 
     @property
     def nodes(self) -> list[str]:
@@ -133,6 +136,8 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
     helpers: list[subprocess.Popen] = []
     try:
         cli_args = ["--ros-args", "--params-file", str(settings.params_file)]
+        services = settings.parameter_services
+        no_type_service = [] if services else [Parameter(TYPE_DESCRIPTION_PARAM, value=False)]
         for name in settings.nodes:
             if name in OWN_PROCESS:
                 helpers.append(start_process(settings, name))
@@ -141,12 +146,17 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
             node = _node_class(name)(
                 context=context,
                 cli_args=cli_args,
-                parameter_overrides=overrides,
-                start_parameter_services=settings.parameter_services,
+                parameter_overrides=overrides + no_type_service,
+                start_parameter_services=services,
             )
             nodes.append(node)
             executor.add_node(node)
-        monitor = StatusMonitor(on_status, context=context, start_parameter_services=False)
+        monitor = StatusMonitor(
+            on_status,
+            context=context,
+            parameter_overrides=[Parameter(TYPE_DESCRIPTION_PARAM, value=False)],
+            start_parameter_services=False,
+        )
         nodes.append(monitor)
         executor.add_node(monitor)
         learner = next(n for n in nodes if n.get_name() == "learner")

@@ -55,9 +55,16 @@ def solver_status(solution: MPCSolution) -> int:
     return Control.STATUS_FAILED
 
 
-def control_message(state: PlantState, u: np.ndarray, version: int) -> Control:
-    """The Control answering `state`, before the solver fields are filled in."""
-    msg = Control(episode_id=state.episode_id, step=state.step, theta_version=version)
+def control_message(
+    state: PlantState, u: np.ndarray, version: int, msg: Control | None = None
+) -> Control:
+    """The Control answering `state`, before the solver fields are filled in; written into
+    ``msg`` when given (then every solver field must be set again)."""
+    if msg is None:
+        msg = Control()
     msg.header = state.header
+    msg.episode_id = state.episode_id
+    msg.step = state.step
+    msg.theta_version = version
     msg.u = u.tolist()
     return msg

@@ -41,6 +41,7 @@ class MPCNode(GraphNode):
         self.version = 0
         self.episode_id = 0
         self.zero_u = np.zeros(self.plant.nu)
+        self.control = Control()  # filled and published every tick (publishing copies it)
 
         self.control_pub = self.create_publisher(Control, graph.CONTROL_TOPIC, graph.STREAM_QOS)
         self.theta_status_pub = self.create_publisher(
@@ -96,9 +97,9 @@ class MPCNode(GraphNode):
             self.episode_id = state.episode_id
         solution = self.mpc.solve(vector(state.x))
         u, status = solution.u, solver_status(solution)
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             u, status = self.zero_u, Control.STATUS_FAILED
-        msg = control_message(state, u, self.version)
+        msg = control_message(state, u, self.version, self.control)
         msg.solver_status = status
         msg.solver_status_text = solution.status
         msg.iterations = solution.iterations

@@ -95,9 +95,10 @@ class EpisodeRunner:
         u = np.asarray(u, dtype=float)
         if u.shape != (self.plant.nu,):
             raise EpisodeError(f"u must have {self.plant.nu} values, got {u.size}")
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise EpisodeError("u has non-finite values")
-        return np.clip(u, self.plant.u_min, self.plant.u_max)
+        # np.clip's value, without its dispatch overhead (this runs twice per lockstep tick)
+        return np.minimum(np.maximum(u, self.plant.u_min), self.plant.u_max)
 
     def advance(self, u: np.ndarray, theta_version: int = 0) -> np.ndarray:
         """Apply `u` (from a control made with `theta_version`) for one step; returns the new

@@ -9,10 +9,15 @@ from prefmpc_msgs.msg import Episode, PlantState
 from prefmpc_plant.episode import EpisodeRunner
 
 
-def time_message(seconds: float) -> Time:
-    """A builtin_interfaces/Time for a non-negative time in seconds, rounded to the nanosecond."""
-    nanoseconds = round(seconds * 1e9)
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+def time_message(seconds: float, msg: Time | None = None) -> Time:
+    """A builtin_interfaces/Time for a non-negative time in seconds, rounded to the nanosecond;
+    written into ``msg`` when given."""
+    sec, nanosec = divmod(round(seconds * 1e9), 1_000_000_000)
+    if msg is None:
+        return Time(sec=sec, nanosec=nanosec)
+    msg.sec = sec
+    msg.nanosec = nanosec
+    return msg
 
 
 def duration_message(seconds: float) -> Duration:
@@ -21,12 +26,18 @@ def duration_message(seconds: float) -> Duration:
     return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
-def state_message(runner: EpisodeRunner, stamp: Time) -> PlantState:
-    """The current state of the runner's episode."""
-    msg = PlantState(episode_id=runner.episode_id, step=runner.step, horizon=runner.horizon)
+def state_message(runner: EpisodeRunner, stamp: Time, msg: PlantState | None = None) -> PlantState:
+    """The current state of the runner's episode; written into ``msg`` when given (a publisher
+    copies a message when it publishes, so one object can carry every tick)."""
+    if msg is None:
+        msg = PlantState()
+    msg.episode_id = runner.episode_id
+    msg.step = runner.step
+    msg.horizon = runner.horizon
     msg.header.stamp = stamp
-    msg.x = runner.x.tolist()
-    msg.y = runner.plant.output(runner.x).tolist()
+    x = runner.x
+    msg.x = x.tolist()
+    msg.y = runner.plant.output(x).tolist()
     return msg
 
 

@@ -98,6 +98,9 @@ class PlantNode(GraphNode):
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         self.runner = EpisodeRunner(declare_plant(self), horizon)
         self.pending = None  # realtime: (u, theta version) received for the current step, if any
+        # Filled and published every tick (a publisher copies the message it is given).
+        self.clock_msg = Clock()
+        self.state_msg = PlantState()
 
         self.state_pub = self.create_publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
         self.episode_pub = self.create_publisher(Episode, graph.EPISODE_TOPIC, graph.STREAM_QOS)
@@ -130,10 +133,12 @@ class PlantNode(GraphNode):
         return self.get_clock().now().to_msg()
 
     def publish_state(self) -> None:
-        stamp = self.stamp()
         if self.clock_pub is not None:
-            self.clock_pub.publish(Clock(clock=stamp))
-        self.state_pub.publish(state_message(self.runner, stamp))
+            stamp = time_message(self.runner.sim_time, self.clock_msg.clock)
+            self.clock_pub.publish(self.clock_msg)
+        else:
+            stamp = self.get_clock().now().to_msg()
+        self.state_pub.publish(state_message(self.runner, stamp, self.state_msg))
         if not self.runner.active:
             self.episode_pub.publish(episode_message(self.runner, stamp))
             self.report(f"episode {self.runner.episode_id} done", DiagnosticStatus.OK)
@@ -178,16 +183,16 @@ class PlantNode(GraphNode):
             )
             return
         try:
-            u = runner.check_input(vector(msg.u))
+            if self.mode == "lockstep":
+                runner.advance(vector(msg.u), msg.theta_version)  # checks the input
+            else:
+                self.pending = (runner.check_input(vector(msg.u)), msg.theta_version)
         except EpisodeError as exc:
             self.get_logger().error(f"control refused: {exc}")
             self.report(f"control refused: {exc}", DiagnosticStatus.ERROR)
             return
         if self.mode == "lockstep":
-            runner.advance(u, msg.theta_version)
             self.publish_state()
-        else:
-            self.pending = (u, msg.theta_version)
 
     def on_timer(self) -> None:
         runner = self.runner
