@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 BOOTSTRAP := python3 tools/bootstrap.py
 ARGS ?=
 
-.PHONY: setup run test lint bench clean
+.PHONY: setup run test faults lint bench clean
 
 setup:
 	@$(BOOTSTRAP)
@@ -15,6 +15,9 @@ run: setup
 
 test: setup
 	$(PY) -m pytest $(ARGS)
+
+faults: setup
+	$(PY) -m pytest tests/faults $(ARGS)
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -92,6 +94,24 @@ def print_status(msg) -> None:
         print(f"[{msg.strategy}] {msg.message}", flush=True)
 
 
+def unwritable(out: Path) -> str | None:
+    """Why nothing can be written to `out` (a read-only folder, a full disk), or None: checked
+    before any node starts, so that a run never fails at its first label or bag chunk."""
+    probe = out / ".prefmpc-write-check"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with probe.open("wb") as f:
+            f.write(b"\0" * 4096)  # a page: a full disk refuses it
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+    return None
+
+
 def page_url(settings) -> str:
     """The labelling page's URL; beyond loopback with a token, made here if none was given."""
     from prefmpc_human.web import is_loopback, new_token
@@ -112,6 +132,9 @@ def main(args: argparse.Namespace) -> int:
     out = args.out or Path("out") / time.strftime("run-%Y%m%d-%H%M%S")
     if out.exists() and any(out.iterdir()):
         print(f"prefmpc run: {out} exists and is not empty; choose a new --out", file=sys.stderr)
+        return 2
+    if (problem := unwritable(out)) is not None:
+        print(f"prefmpc run: cannot write to {out}: {problem}", file=sys.stderr)
         return 2
     settings = RunSettings(
         out=out,

@@ -14,6 +14,7 @@ that a 20 ms timer drains on the executor thread.
 
 from __future__ import annotations
 
+import math
 import queue
 import sys
 import time
@@ -33,9 +34,16 @@ from prefmpc_human.messages import (
     plot_series,
     trajectory_record,
 )
-from prefmpc_human.pending import Answer, AnswerRejectedError, PendingStore, Query
+from prefmpc_human.pending import (
+    MAX_QUERY_ID,
+    Answer,
+    AnswerRejectedError,
+    PendingStore,
+    Query,
+)
 from prefmpc_human.terminal import TerminalPrompt
 from prefmpc_human.web import WebAnswer, WebServer, WebState, is_loopback, new_token
+from prefmpc_learner.durable_log import DurableLogError
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
 from prefmpc_msgs.msg import LearnerStatus, PendingSet
@@ -57,6 +65,7 @@ STATES = {
     LearnerStatus.STATE_ERROR: "error",
 }
 ANSWERED_SHOWN = 50  # most recent answers on the page
+STATUS_TEXT = 500  # characters of the learner's status message shown
 
 
 def _read_only(text: str) -> ParameterDescriptor:
@@ -127,12 +136,19 @@ class HumanNode(GraphNode):
     async def on_compare(self, request: Compare.Request, response: Compare.Response):
         """Answer from the store if answered before; else wait (asynchronously) for a person."""
         try:
+            if not 0 < len(request.query_id) <= MAX_QUERY_ID:
+                raise MalformedMessageError(f"query_id must have 1-{MAX_QUERY_ID} characters")
             first = trajectory_from_message(request.first)
             second = trajectory_from_message(request.second)
             if not np.array_equal(first.x0, second.x0):
                 raise MalformedMessageError("the two trajectories start from different x0")
-            if {first.x.shape[1], second.x.shape[1]} != {self.C.shape[1]}:
-                raise MalformedMessageError(f"the plant model has nx = {self.C.shape[1]}")
+            if {first.x.shape[1], second.x.shape[1]} != {self.C.shape[1]} or {
+                first.u.shape[1],
+                second.u.shape[1],
+            } != {len(self.u_box[0])}:
+                raise MalformedMessageError(
+                    f"the plant model has nx, nu = {self.C.shape[1]}, {len(self.u_box[0])}"
+                )
         except MalformedMessageError as exc:
             self.get_logger().error(f"query {request.query_id!r} refused: {exc}")
             response.preferred = Compare.Response.SKIPPED
@@ -142,7 +158,14 @@ class HumanNode(GraphNode):
         query = Query(
             request.query_id, trajectory_record(request.first), trajectory_record(request.second)
         )
-        stored = self.store.add(query)
+        try:
+            stored = self.store.add(query)
+        except DurableLogError as exc:  # not stored, so not asked: the learner asks again
+            self.get_logger().error(f"query {request.query_id!r} not stored: {exc}")
+            response.preferred = Compare.Response.SKIPPED
+            response.answered_by = "human"
+            response.comment = f"not stored: {exc.strerror}"
+            return response
         if stored is not None:
             self.get_logger().info(f"{query.query_id} was answered before: {stored.choice}")
             return fill_response(response, stored)
@@ -168,15 +191,16 @@ class HumanNode(GraphNode):
             )
 
     def on_status(self, msg: LearnerStatus) -> None:
+        finite = lambda v: v if math.isfinite(v) else None  # noqa: E731 (the page's JSON)
         self.status = {
             "state": STATES.get(msg.state, str(msg.state)),
             "iteration": msg.iteration,
             "iterations": msg.iterations,
             "n_labels": msg.n_labels,
             "theta_version": msg.theta_version,
-            "eval_mean": msg.eval_mean_settling_time,
-            "eval_max": msg.eval_max_settling_time,
-            "message": msg.message,
+            "eval_mean": finite(msg.eval_mean_settling_time),
+            "eval_max": finite(msg.eval_max_settling_time),
+            "message": msg.message[:STATUS_TEXT],
         }
         self.page.publish(self.page_state())
 

@@ -14,11 +14,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from prefmpc_learner.durable_log import DurableLog
+from prefmpc_learner.durable_log import DurableLog, DurableLogError
 
 # The choices of prefmpc_msgs/srv/Answer, in the order of its constants FIRST..SKIP.
 CHOICES = ("first", "second", "tie", "skip")
 FINAL_CHOICES = ("first", "second", "tie")
+MAX_QUERY_ID = 256  # characters of a query id
+MAX_COMMENT = 1000  # characters of a comment
 
 
 class AnswerRejectedError(ValueError):
@@ -73,6 +75,8 @@ class PendingStore:
         """Store a choice durably before returning it; AnswerRejectedError says why not."""
         if choice not in CHOICES:
             raise AnswerRejectedError(f"invalid choice {choice!r}: use one of {', '.join(CHOICES)}")
+        if len(comment) > MAX_COMMENT:
+            raise AnswerRejectedError(f"comment over {MAX_COMMENT} characters ({len(comment)})")
         if query_id in self.answered:
             earlier = self.answered[query_id]
             raise AnswerRejectedError(f"already answered: {query_id!r} was {earlier.choice!r}")
@@ -81,7 +85,10 @@ class PendingStore:
         received = self.pending[query_id].received
         now = time.time()
         answer = Answer(query_id, choice, comment, answered_by, now, max(now - received, 0.0))
-        self._write({"event": "answer", **asdict(answer)})
+        try:
+            self._write({"event": "answer", **asdict(answer)})
+        except DurableLogError as exc:
+            raise AnswerRejectedError(f"not stored: {exc.strerror}; answer again") from exc
         return answer
 
     def _apply(self, record: dict[str, Any]) -> None:

@@ -39,13 +39,11 @@ from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Stream
 from starlette.routing import Route
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from prefmpc_human.pending import CHOICES
+from prefmpc_human.pending import CHOICES, MAX_COMMENT, MAX_QUERY_ID
 
 STATIC = Path(str(resources.files("prefmpc_human") / "static"))
 ANSWER_WAIT = 10.0  # seconds the page waits for the node's verdict on an answer
 MAX_BODY = 4096  # bytes of an answer request
-MAX_QUERY_ID = 256  # characters of a query id in an answer
-MAX_COMMENT = 1000  # characters of a comment
 ANSWER_FIELDS = {"query_id", "choice", "comment"}
 TOKEN_PARAM, TOKEN_HEADER = "token", "x-prefmpc-token"
 TOKEN_FORM = re.compile(r"[A-Za-z0-9_-]{16,128}")

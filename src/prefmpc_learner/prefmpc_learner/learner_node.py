@@ -203,7 +203,12 @@ class LearnerNode(GraphNode):
 
     def on_theta_status(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
-        future = self.acks.get(int(values.get("version", -1)))
+        try:
+            version = int(values.get("version", -1))
+        except ValueError:
+            self.get_logger().warning(f"theta status ignored: version {values['version']!r:.40}")
+            return
+        future = self.acks.get(version)
         if future is not None and not future.done():
             future.set_result(msg)
 

@@ -55,8 +55,10 @@ class OracleNode(GraphNode):
         seed = self.declare_parameter(
             "seed", 0, ParameterDescriptor(description="seed of the noisy teacher", read_only=True)
         ).value
+        plant = make_plant(model, 0.0)
+        self.sizes = (plant.nx, plant.nu)
         self.preference = PreferenceFunction(
-            make_plant(model, 0.0).C,
+            plant.C,
             eps,
             beta=beta or None,
             flip_prob=flip,
@@ -77,6 +79,11 @@ class OracleNode(GraphNode):
             second = trajectory_from_message(request.second)
             if not np.array_equal(first.x0, second.x0):
                 raise MalformedMessageError("the two trajectories start from different x0")
+            if {first.x.shape[1], second.x.shape[1]} != {self.sizes[0]} or {
+                first.u.shape[1],
+                second.u.shape[1],
+            } != {self.sizes[1]}:
+                raise MalformedMessageError(f"the plant model has nx, nu = {self.sizes}")
         except MalformedMessageError as exc:
             self.get_logger().error(f"query {request.query_id!r} refused: {exc}")
             response.preferred = Compare.Response.SKIPPED

@@ -4,11 +4,15 @@ Subscribes /plant/state and /mpc/theta (reliable, transient-local, depth 1, so a
 the current theta); solves the OSQP problem every tick through the core `MPC`; publishes
 /mpc/control with u, the theta version used, solver status, iterations and solve time. Each
 theta is acknowledged on /mpc/theta_status (accepted, or rejected with the reason; the last
-valid theta stays in use). A control is never non-finite.
+valid theta stays in use). A state that is not nx finite values is refused (logged, no
+control). A control is never non-finite: OSQP stopped at `max_iter` gives the best iterate
+clipped to the input box (STATUS_MAX_ITER); no usable iterate gives the shifted previous plan,
+saturated, or zero (STATUS_FAILED, the status text ending in "(fallback)").
 """
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -16,7 +20,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 
 from prefmpc_mpc.messages import control_message, solver_status, theta_from_message
-from prefmpc_mpc.mpc import DEFAULT_HORIZON, MPC
+from prefmpc_mpc.mpc import DEFAULT_HORIZON, DEFAULT_MAX_ITER, MPC
 from prefmpc_mpc.theta import InvalidThetaError
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
 from prefmpc_plant import graph
@@ -35,6 +39,14 @@ class MPCNode(GraphNode):
             "horizon",
             DEFAULT_HORIZON,
             ParameterDescriptor(description="prediction horizon N [steps]", read_only=True),
+        ).value
+        self.max_iter = self.declare_parameter(
+            "max_iter",
+            DEFAULT_MAX_ITER,
+            ParameterDescriptor(
+                description="OSQP iterations per tick; then the best iterate (STATUS_MAX_ITER)",
+                read_only=True,
+            ),
         ).value
         self.plant = declare_plant(self)
         self.mpc: MPC | None = None  # built on the first valid theta
@@ -60,7 +72,7 @@ class MPCNode(GraphNode):
                 )
             theta = theta_from_message(msg)
             if self.mpc is None:
-                self.mpc = MPC(self.plant, theta, self.horizon)
+                self.mpc = MPC(self.plant, theta, self.horizon, max_iter=self.max_iter)
             else:
                 self.mpc.set_theta(theta)
         except (InvalidThetaError, ValueError) as exc:
@@ -86,6 +98,13 @@ class MPCNode(GraphNode):
     def on_state(self, state: PlantState) -> None:
         if state.step >= state.horizon:
             return  # the episode's final state needs no input
+        if len(state.x) != self.plant.nx or not all(map(math.isfinite, state.x)):
+            self.get_logger().error(
+                f"state of episode {state.episode_id} step {state.step} refused: x must be "
+                f"{self.plant.nx} finite values, got {len(state.x)}"
+                f"{'' if len(state.x) != self.plant.nx else ' with non-finite ones'}"
+            )
+            return
         if self.mpc is None:
             msg = control_message(state, self.zero_u, 0)
             msg.solver_status = Control.STATUS_NO_THETA

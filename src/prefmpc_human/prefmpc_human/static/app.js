@@ -47,6 +47,10 @@ function showTrajectory(side, traj, state) {
        range(state.current, "u", lo, hi));
 }
 
+function fixed(value, digits) {
+  return value === null ? "-" : value.toFixed(digits);  // null: the learner sent no number
+}
+
 function render(state) {
   const c = state.counts;
   const goal = c.budget > 0 ? c.budget : Math.max(c.answered + c.pending, 1);
@@ -58,8 +62,8 @@ function render(state) {
   const s = state.status;
   document.getElementById("learner").textContent = s ?
     `Learner: ${s.state}, iteration ${s.iteration}/${s.iterations}, ${s.n_labels} labels, ` +
-    `theta v${s.theta_version}, evaluation settling time mean ${s.eval_mean.toFixed(2)} ` +
-    `max ${s.eval_max.toFixed(0)} steps` : "Learner: no status yet";
+    `theta v${s.theta_version}, evaluation settling time mean ${fixed(s.eval_mean, 2)} ` +
+    `max ${fixed(s.eval_max, 0)} steps` : "Learner: no status yet";
   current = state.current;
   document.getElementById("query").hidden = !current;
   document.getElementById("idle").hidden = !!current;
