@@ -196,3 +196,13 @@ def test_the_learner_refuses_a_read_only_output_folder_when_it_starts(ros_contex
     with pytest.raises(DurableLogError, match=r"cannot write .*run"):
         LearnerNode(context=ros_context, parameter_overrides=overrides)
     tally("storage: read-only folder (learner)", "rejected")
+
+
+def test_a_line_cut_by_a_kill_is_ended_when_the_log_opens_again(tmp_path):
+    path = tmp_path / "labels.jsonl"
+    path.write_bytes(b'{"label": 0}\n{"label": 1, "te')  # killed in the middle of a write
+    log = DurableLog(path)
+    log.append({"label": 2})
+    with pytest.warns(UserWarning, match="skipped a damaged line"):
+        assert log.load() == [{"label": 0}, {"label": 2}]
+    tally("storage: line cut by a kill (log)", "rejected")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import sys
@@ -13,6 +14,7 @@ from typing import Any
 
 import yaml
 
+RUN_FILE = "run.json"  # the options of a run, for --resume
 # flag -> (node, parameter) for the learner's sizes, so small runs need no parameter file
 SIZE_FLAGS = {
     "controllers": "n_controllers",
@@ -28,6 +30,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--out", type=Path, help="results folder, new or empty (default: out/run-<date>-<time>)"
+    )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        metavar="OUT",
+        help="continue the run in OUT whose learner died, with its parameters (OUT/run.json): "
+        "its labels are reused, none is asked again, the end is the uninterrupted run's",
     )
     parser.add_argument("--processes", action="store_true", help="each node in its own OS process")
     parser.add_argument(
@@ -126,19 +135,41 @@ def page_url(settings) -> str:
     return f"http://{name}:{port}/" + (f"?token={token}" if token else "")
 
 
+def resumed(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
+    """The saved options of the run in `args.resume` (its run.json), as the arguments now, and
+    where its new recording goes; SystemExit with the reason when there is nothing to resume."""
+    out: Path = args.resume
+    saved = out / RUN_FILE
+    if not saved.is_file():
+        raise SystemExit(f"prefmpc run: nothing to resume in {out} (no {RUN_FILE})")
+    if (out / "summary.json").exists():
+        raise SystemExit(f"prefmpc run: the run in {out} has finished (summary.json)")
+    options = json.loads(saved.read_text())
+    for name, value in options["args"].items():
+        setattr(args, name, value)
+    args.params = Path(args.params) if args.params else None
+    args.out = out
+    bag = next(f"bag.resume{n}" for n in range(1, 10**6) if not (out / f"bag.resume{n}").exists())
+    return options["overrides"], bag
+
+
 def main(args: argparse.Namespace) -> int:
     from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
 
+    bag = None
+    if args.resume is not None:
+        saved_overrides, bag = resumed(args)
     out = args.out or Path("out") / time.strftime("run-%Y%m%d-%H%M%S")
-    if out.exists() and any(out.iterdir()):
+    if args.resume is None and out.exists() and any(out.iterdir()):
         print(f"prefmpc run: {out} exists and is not empty; choose a new --out", file=sys.stderr)
         return 2
     if (problem := unwritable(out)) is not None:
         print(f"prefmpc run: cannot write to {out}: {problem}", file=sys.stderr)
         return 2
+    run_overrides = overrides(args) if args.resume is None else saved_overrides
     settings = RunSettings(
         out=out,
-        overrides=overrides(args),
+        overrides=json.loads(json.dumps(run_overrides)),  # a copy: run.json keeps the user's
         record=not args.no_record,
         executor=args.executor,
         labeler=args.labeler,
@@ -146,13 +177,24 @@ def main(args: argparse.Namespace) -> int:
     )
     if args.params:
         settings.params_file = args.params
+    if args.resume is None:
+        save_run(out, args, run_overrides)
+    else:
+        settings.overrides.setdefault("learner", {})["resume"] = True
+        settings.overrides.setdefault("recorder", {})["output"] = str(out / bag)
+        print(f"prefmpc run: resuming {out} with the labels of {out / 'labels.jsonl'}")
     mode = "one OS process per node" if args.processes else "one process, one executor"
     print(f"prefmpc run: {args.strategy}, {args.iterations} iterations, seed {args.seed}, {mode}")
     if args.labeler == "human":
         print(f"labelling page: {page_url(settings)}  (or: prefmpc label --list)", flush=True)
     start = time.monotonic()
     run = run_in_processes if args.processes else run_in_process
-    summary = run(settings, print_status)
+    try:
+        summary = run(settings, print_status)
+    except RuntimeError as exc:  # a node failed: the labels so far are durable
+        print(f"prefmpc run: {exc}", file=sys.stderr)
+        print(f"continue it with: prefmpc run --resume {out}", file=sys.stderr)
+        return 1
     metrics, counts = summary["metrics"], summary["counts"]
     wall = time.monotonic() - start
     print(
@@ -162,7 +204,20 @@ def main(args: argparse.Namespace) -> int:
         f"({counts['ticks'] / max(wall, math.ulp(1.0)):.0f}/s), "
         f"{summary['theta_versions']} theta versions"
     )
+    if counts.get("reused_labels"):
+        print(f"{counts['reused_labels']} labels reused from the interrupted run")
     print(f"summary: {settings.summary_path}")
     if settings.record:
-        print(f"recording: {settings.bag}")
+        print(f"recording: {settings.parameters('recorder')['output']}")
     return 0
+
+
+def save_run(out: Path, args: argparse.Namespace, run_overrides: dict[str, Any]) -> None:
+    """OUT/run.json: what `--resume OUT` needs to start the same run again."""
+    names = ("strategy", "iterations", "seed", "processes", "params", "labeler", "no_record",
+             "executor", "parameter_services")  # fmt: skip
+    saved = {name: getattr(args, name) for name in names}
+    saved["params"] = str(saved["params"]) if saved["params"] else None
+    (out / RUN_FILE).write_text(
+        json.dumps({"args": saved, "overrides": run_overrides}, indent=1, sort_keys=True) + "\n"
+    )

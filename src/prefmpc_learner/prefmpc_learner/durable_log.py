@@ -1,7 +1,8 @@
 """A durable, append-only JSON-lines log: each record is on disk (fsync) before it counts.
 
 One JSON object per line, so a crash loses at most a partly written last line, which `load`
-skips with a warning instead of failing. A log that cannot be written (a read-only folder) fails
+skips with a warning instead of failing (and which opening the log ends, so that the next record
+starts on a line of its own). A log that cannot be written (a read-only folder) fails
 when it is opened, not at its first record; a record that cannot be written (a full disk) fails
 with DurableLogError naming the file, and leaves the file as it was before that record.
 """
@@ -27,8 +28,11 @@ class DurableLog:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            with self.path.open("a", encoding="utf-8"):
-                pass  # writable: a read-only folder fails here, at start
+            with self.path.open("a+b") as f:  # writable: a read-only folder fails here
+                if f.tell() > 0:
+                    f.seek(-1, os.SEEK_END)
+                    if f.read(1) != b"\n":  # a line cut by a crash: end it, keep what follows
+                        f.write(b"\n")
         except OSError as exc:
             raise DurableLogError(exc.errno, f"cannot write {self.path}: {_reason(exc)}") from exc
 

@@ -6,7 +6,9 @@ the plant at x0 through /plant/reset, and collects /plant/state and /mpc/control
 episode's N steps. A trajectory counts only if every control carries the expected theta version;
 an episode with mixed versions is rerun. Labels come from /prefmpc/compare (the oracle or a
 person), asked asynchronously; each one is written durably (labels.jsonl) before it counts.
-After each retraining the learner publishes the kept theta and /learner/status.
+After each retraining the learner publishes the kept theta and /learner/status. With `resume`,
+a label already in labels.jsonl (a run whose learner died) is taken from there and not asked
+again; the loop is deterministic, so the resumed run ends as the uninterrupted one would.
 
 Nothing here waits in a blocking call: episodes, acknowledgements and labels are awaited futures
 in one coroutine, so the executor serves every other callback meanwhile. A retraining (started by
@@ -129,6 +131,9 @@ class LearnerNode(GraphNode):
             "label_resend", 10.0, text("resend an unanswered query after this many s; 0 = never")
         ).value
         self.max_attempts = p("max_attempts", 3, _int("tries of an episode or label", 1)).value
+        resume = p(
+            "resume", False, text("reuse the labels in output_dir/labels.jsonl, ask none again")
+        ).value
         self.theta_subscribers = p(
             "theta_subscribers",
             1,
@@ -141,6 +146,10 @@ class LearnerNode(GraphNode):
         self.loop = ALLoop(problem, self.strategy, self.config, generators[self.strategy])
         self.output = Path(output) if output else None
         self.labels = DurableLog(self.output / "labels.jsonl") if self.output else None
+        if resume and self.labels is None:
+            raise ValueError("resume needs output_dir (the run's labels.jsonl)")
+        # query id -> its durable label, from the run being resumed (each used once, in order)
+        self.stored_labels = {r["query_id"]: r for r in self.labels.load()} if resume else {}
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.version = 0
         self.active_controller: str | None = None
@@ -149,7 +158,9 @@ class LearnerNode(GraphNode):
         self.episode_done: Future | None = None
         self.episode_of: dict[tuple[str, str], int] = {}  # trajectory key -> its episode id
         self.acks: dict[int, Future] = {}
-        self.counts = {"episodes": 0, "reruns": 0, "ticks": 0, "labels": 0, "queries": 0}
+        self.counts = {
+            "episodes": 0, "reruns": 0, "ticks": 0, "labels": 0, "queries": 0, "reused_labels": 0
+        }  # fmt: skip
         self.done = Future()
         self.run_task = None
         self.started = time.monotonic()
@@ -333,6 +344,8 @@ class LearnerNode(GraphNode):
         """The label of one pair from the labeller, stored durably before it is returned."""
         first, second = self.loop.trajectory(task.first), self.loop.trajectory(task.second)
         query_id = f"{self.strategy}/seed{self.config.seed}/pair{task.pair_id}"
+        if (stored := self.stored_labels.pop(query_id, None)) is not None:
+            return self.reuse_label(task, stored)
         request = Compare.Request(
             query_id=query_id,
             first=trajectory_message(first, self.episode_of[task.first]),
@@ -368,6 +381,18 @@ class LearnerNode(GraphNode):
                 self.get_logger().warning(
                     f"{request.query_id}: no answer in {self.label_resend} s; sending it again"
                 )
+
+    def reuse_label(self, task, stored: dict[str, Any]) -> float:
+        """The durable label of a resumed run, if it is the same pair; GraphError if not."""
+        pair = [list(task.first), list(task.second)]
+        if [stored["first"], stored["second"]] != pair:
+            raise GraphError(
+                f"{stored['query_id']} in labels.jsonl labels {stored['first']} vs "
+                f"{stored['second']}, this run asks {pair[0]} vs {pair[1]}: not the same run "
+                "(resume with the same parameters)"
+            )
+        self.counts["reused_labels"] += 1
+        return float(stored["label"])
 
     def store_label(self, task, query_id: str, label: float, response: Compare.Response) -> None:
         self.counts["labels"] += 1

@@ -1,0 +1,98 @@
+"""SIGKILL of the learner in a `prefmpc run --processes`, twice per run at labels 2 and 5, each
+time continued with `prefmpc run --resume OUT`: the run finishes, no durable label is lost or
+asked again, and the final theta equals an undisturbed run's, bit for bit."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fault_helpers import TALLY
+from prefmpc_bringup.cli import main
+
+SIZES = ["--iterations", "2", "--pool-size", "12", "--initial-size", "5", "--eval-states", "3",
+         "--controllers", "4"]  # fmt: skip
+KILL_AT = (2, 5)  # labels on disk when the learner is killed (the run has 5 + 2 = 7)
+
+
+def _lines(path: Path) -> int:
+    return len(path.read_text().splitlines()) if path.exists() else 0
+
+
+def _node_pid(parent: int, executable: str) -> int | None:
+    """The pid of the child of `parent` running the node executable (…/bin/<executable>)."""
+    try:
+        children = Path(f"/proc/{parent}/task/{parent}/children").read_text().split()
+    except OSError:
+        return None
+    for child in map(int, children):
+        try:
+            argv = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(arg.decode().endswith(f"/{executable}") for arg in argv[:2]):
+            return child
+    return None
+
+
+def _prefmpc(*argv: str, log: Path) -> subprocess.Popen:
+    with log.open("a") as out:
+        return subprocess.Popen(
+            [sys.executable, "-m", "prefmpc_bringup.cli", *argv],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+
+
+def _kill_learner_at(run: subprocess.Popen, labels: Path, count: int) -> int:
+    """Wait for `count` durable labels, SIGKILL the learner; the labels on disk then."""
+    deadline = time.monotonic() + 240
+    while _lines(labels) < count:
+        assert run.poll() is None, "the run ended before the kill"
+        assert time.monotonic() < deadline, f"fewer than {count} labels in 240 s"
+        time.sleep(0.02)
+    pid = _node_pid(run.pid, "learner")
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    assert run.wait(timeout=120) == 1  # the run says the learner failed and how to go on
+    return _lines(labels)
+
+
+def test_a_killed_learner_resumed_twice_ends_as_the_undisturbed_run(tmp_path):
+    calm = tmp_path / "calm"
+    assert main(["run", "--out", str(calm), "--no-record", *SIZES]) == 0
+    out, log = tmp_path / "killed", tmp_path / "killed.log"
+    labels = out / "labels.jsonl"
+
+    run = _prefmpc("run", "--processes", "--no-record", "--out", str(out), *SIZES, log=log)
+    on_disk = [_kill_learner_at(run, labels, KILL_AT[0])]
+    run = _prefmpc("run", "--resume", str(out), log=log)
+    on_disk.append(_kill_learner_at(run, labels, KILL_AT[1]))
+    run = _prefmpc("run", "--resume", str(out), log=log)
+    assert run.wait(timeout=300) == 0, log.read_text()[-3000:]
+    text = log.read_text()
+    assert text.count(f"continue it with: prefmpc run --resume {out}") == 2
+
+    whole = json.loads((calm / "summary.json").read_text())
+    final = json.loads((out / "summary.json").read_text())
+    for name in "QRP":
+        np.testing.assert_array_equal(final["theta"][name], whole["theta"][name])
+    assert [h["pair_ids"] for h in final["history"]] == [h["pair_ids"] for h in whole["history"]]
+    fields = ("query_id", "pair_id", "first", "second", "label")
+    calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
+    got = [json.loads(line) for line in labels.read_text().splitlines()]
+    lost = len(calm_labels) - len(got)
+    twice = len(got) - len({r["query_id"] for r in got})  # a label stored twice: asked again
+    assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
+    assert final["counts"]["reused_labels"] == on_disk[-1]
+    assert final["counts"]["queries"] == len(calm_labels) - on_disk[-1]
+    TALLY["SIGKILL learner (--processes, --resume)"].update(
+        {"injected": len(KILL_AT), "runs completed": 1, "labels lost": lost, "asked twice": twice}
+    )
