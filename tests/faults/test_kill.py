@@ -1,4 +1,4 @@
-"""SIGKILL of the learner in a `prefmpc run --processes`, twice per run at labels 2 and 5, each
+"""SIGKILL of the learner in a `prefmpc run --processes`, twice per run at labels 2 and 6, each
 time continued with `prefmpc run --resume OUT`: the run finishes, no durable label is lost or
 asked again, and the final theta equals an undisturbed run's, bit for bit."""
 
@@ -19,7 +19,7 @@ from prefmpc_bringup.cli import main
 
 SIZES = ["--iterations", "2", "--pool-size", "12", "--initial-size", "5", "--eval-states", "3",
          "--controllers", "4"]  # fmt: skip
-KILL_AT = (2, 5)  # labels on disk when the learner is killed (the run has 5 + 2 = 7)
+KILL_AT = (2, 6)  # labels on disk when the learner is killed (the run has 5 + 2 = 7)
 
 
 def _lines(path: Path) -> int:
@@ -52,7 +52,9 @@ def _prefmpc(*argv: str, log: Path) -> subprocess.Popen:
 
 
 def _kill_learner_at(run: subprocess.Popen, labels: Path, count: int) -> int:
-    """Wait for `count` durable labels, SIGKILL the learner; the labels on disk then."""
+    """Wait for `count` durable labels, at least one of them from this run's learner, and
+    SIGKILL the learner; the labels on disk then."""
+    count = max(count, _lines(labels) + 1)
     deadline = time.monotonic() + 240
     while _lines(labels) < count:
         assert run.poll() is None, "the run ended before the kill"
@@ -71,7 +73,10 @@ def test_a_killed_learner_resumed_twice_ends_as_the_undisturbed_run(tmp_path):
     out, log = tmp_path / "killed", tmp_path / "killed.log"
     labels = out / "labels.jsonl"
 
-    run = _prefmpc("run", "--processes", "--no-record", "--out", str(out), *SIZES, log=log)
+    run = _prefmpc(
+        "run", "--processes", "--max-restarts", "0", "--no-record", "--out", str(out), *SIZES,
+        log=log,
+    )  # fmt: skip
     on_disk = [_kill_learner_at(run, labels, KILL_AT[0])]
     run = _prefmpc("run", "--resume", str(out), log=log)
     on_disk.append(_kill_learner_at(run, labels, KILL_AT[1]))
@@ -96,3 +101,62 @@ def test_a_killed_learner_resumed_twice_ends_as_the_undisturbed_run(tmp_path):
     TALLY["SIGKILL learner (--processes, --resume)"].update(
         {"injected": len(KILL_AT), "runs completed": 1, "labels lost": lost, "asked twice": twice}
     )
+
+
+# durable labels at which each node is SIGKILLed in one supervised run (7 labels in all)
+SCHEDULE = ((1, "plant"), (2, "mpc"), (3, "oracle"), (3, "recorder"), (4, "learner"),
+            (5, "plant"), (6, "mpc"))  # fmt: skip
+
+
+def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
+    """One `prefmpc run --processes` (recorded) whose plant, MPC, oracle, recorder and learner
+    are SIGKILLed, some twice, each at a random moment after a given label: the supervisor
+    restarts them and the run finishes with the undisturbed run's final theta."""
+    import random
+
+    from prefmpc_analysis.recording import read as read_recording
+
+    calm = tmp_path / "calm"
+    assert main(["run", "--out", str(calm), "--no-record", *SIZES]) == 0
+    out, log = tmp_path / "killed", tmp_path / "killed.log"
+    labels = out / "labels.jsonl"
+    rng = random.Random(13)
+    quick = ["--set", "learner.episode_timeout=3.0", "--set", "learner.label_resend=1.0"]
+    run = _prefmpc("run", "--processes", "--out", str(out), *SIZES, *quick, log=log)
+    killed = []
+    for count, node in SCHEDULE:
+        deadline = time.monotonic() + 240
+        while _lines(labels) < count:
+            assert run.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, f"fewer than {count} labels in 240 s"
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, 0.5))  # a random moment: an episode, a query, a fit
+        pid = None
+        while pid is None:  # (a node just restarted may not be there yet)
+            assert run.poll() is None, log.read_text()[-3000:]
+            pid = _node_pid(run.pid, node)
+            time.sleep(0.02)
+        os.kill(pid, signal.SIGKILL)
+        killed.append(node)
+        time.sleep(0.7)  # let the supervisor see this one before the next
+    assert run.wait(timeout=300) == 0, log.read_text()[-3000:]
+    text = log.read_text()
+    assert text.count("[supervisor]") == len(SCHEDULE)
+
+    whole = json.loads((calm / "summary.json").read_text())
+    final = json.loads((out / "summary.json").read_text())
+    for name in "QRP":
+        np.testing.assert_array_equal(final["theta"][name], whole["theta"][name])
+    fields = ("query_id", "pair_id", "first", "second", "label")
+    calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
+    got = [json.loads(line) for line in labels.read_text().splitlines()]
+    assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
+    # the recordings before and after the recorder's restart both read
+    first, second = read_recording(out / "bag"), read_recording(out / "bag.restart1")
+    assert first.messages
+    assert second.messages
+    for node in set(killed):
+        TALLY[f"SIGKILL {node} (supervised)"].update(
+            {"injected": killed.count(node), "runs completed": 1, "labels lost": 0,
+             "asked twice": len(got) - len({r["query_id"] for r in got})}
+        )  # fmt: skip

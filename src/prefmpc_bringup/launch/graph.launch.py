@@ -3,9 +3,17 @@ learner, all with the bringup's config/graph.yaml; the run ends when the learner
 
     ros2 launch prefmpc_bringup graph.launch.py strategy:=qs iterations:=20 out:=/tmp/run
     ros2 launch prefmpc_bringup graph.launch.py labeler:=human record:=ros2bag
+    ros2 launch prefmpc_bringup graph.launch.py out:=/tmp/run resume:=true   # learner died
 
 record:=recorder (default) uses prefmpc's recorder node; record:=ros2bag runs
 `ros2 bag record -s mcap` on the same topics instead; record:=none records nothing.
+
+Supervision: the plant, MPC and oracle or human respawn after `respawn_delay` (1 s) when they
+die, at most `max_restarts` (3) times each; the MPC gets the latched theta back, the learner
+reruns the episode it lost and resends a lost query. One exit more, or any exit of the learner
+(done, failed or killed), the recorder or `ros2 bag record` (neither can reopen its bag folder),
+shuts the launch down with the reason (OnProcessExit on every process). resume:=true continues
+a run whose learner died, from OUT/labels.jsonl.
 """
 
 from pathlib import Path
@@ -16,6 +24,7 @@ from launch.actions import (
     DeclareLaunchArgument,
     EmitEvent,
     ExecuteProcess,
+    LogInfo,
     OpaqueFunction,
     RegisterEventHandler,
 )
@@ -31,11 +40,33 @@ TOPICS = [
 ]  # fmt: skip
 
 
+def shutdown_after(name: str, restarts: int):
+    """An OnProcessExit callback: shut the launch down at the exit after `restarts` respawns."""
+    exits = [0]
+
+    def on_exit(event, context):
+        if getattr(context, "is_shutdown", False):
+            return None  # stopped by the shutdown itself
+        exits[0] += 1
+        if exits[0] <= restarts:
+            return [
+                LogInfo(msg=f"{name} exited ({event.returncode}); respawn {exits[0]}/{restarts}")
+            ]
+        reason = f"{name} exited ({event.returncode})" + (
+            f" after {restarts} respawns" if restarts else ""
+        )
+        return [LogInfo(msg=f"shutting down: {reason}"), EmitEvent(event=Shutdown(reason=reason))]
+
+    return on_exit
+
+
 def nodes(context):
     params = str(Path(get_package_share_directory("prefmpc_bringup")) / "config" / "graph.yaml")
     arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
     out = Path(arg("out"))
     labeler = arg("labeler")
+    restarts, delay = int(arg("max_restarts")), float(arg("respawn_delay"))
+    respawned = {"respawn": restarts > 0, "respawn_delay": delay, "respawn_max_retries": restarts}
     learner = Node(
         package="prefmpc_learner",
         executable="learner",
@@ -49,43 +80,44 @@ def nodes(context):
                 "output_dir": str(out),
                 "theta_subscribers": 1 if arg("record") == "none" else 2,
                 "label_timeout": 0.0,
+                "resume": arg("resume").lower() in ("true", "1"),
             },
         ],
     )
-    actions = [
-        Node(package="prefmpc_plant", executable="plant", name="plant", parameters=[params]),
-        Node(package="prefmpc_mpc", executable="mpc", name="mpc", parameters=[params]),
-    ]
+    supervised = [  # (name, action): respawned, then the launch ends
+        ("plant", Node(package="prefmpc_plant", executable="plant", name="plant",
+                       parameters=[params], **respawned)),
+        ("mpc", Node(package="prefmpc_mpc", executable="mpc", name="mpc", parameters=[params],
+                     **respawned)),
+    ]  # fmt: skip
     if labeler == "human":
         store = {"store": str(out / "human_queries.jsonl")}
-        actions.append(
-            Node(package="prefmpc_human", executable="human", name="human", parameters=[store])
-        )
+        human = Node(package="prefmpc_human", executable="human", name="human",
+                     parameters=[store], **respawned)  # fmt: skip
+        supervised.append(("human", human))
     else:
-        actions.append(
-            Node(package="prefmpc_learner", executable="oracle", name="oracle", parameters=[params])
-        )
+        oracle = Node(package="prefmpc_learner", executable="oracle", name="oracle",
+                      parameters=[params], **respawned)  # fmt: skip
+        supervised.append(("oracle", oracle))
+    required = [("learner", learner)]  # its exit ends the launch: done, failed or killed
+    # A recorder cannot reopen its bag folder, nor `ros2 bag record` (it refuses an existing
+    # one): not respawned, their exit ends the launch (prefmpc run restarts the recorder into
+    # OUT/bag.restart<N>).
     if arg("record") == "recorder":
-        actions.append(
-            Node(
-                package="prefmpc_bringup",
-                executable="recorder",
-                name="recorder",
-                parameters=[params, {"output": str(out / "bag")}],
-            )
-        )
+        recorder = Node(package="prefmpc_bringup", executable="recorder", name="recorder",
+                        parameters=[params, {"output": str(out / "bag")}])  # fmt: skip
+        required.append(("recorder", recorder))
     elif arg("record") == "ros2bag":
-        actions.append(
-            ExecuteProcess(
-                cmd=["ros2", "bag", "record", "-s", "mcap", "-o", str(out / "bag"), *TOPICS]
+        bag = ["ros2", "bag", "record", "-s", "mcap", "-o", str(out / "bag"), *TOPICS]
+        required.append(("ros2 bag record", ExecuteProcess(cmd=bag)))
+    actions = []
+    for group, allowed in ((supervised, restarts), (required, 0)):
+        for name, action in group:
+            actions.append(action)
+            on_exit = shutdown_after(name, allowed)
+            actions.append(
+                RegisterEventHandler(OnProcessExit(target_action=action, on_exit=on_exit))
             )
-        )
-    actions.append(learner)
-    actions.append(
-        RegisterEventHandler(
-            OnProcessExit(target_action=learner, on_exit=[EmitEvent(event=Shutdown())])
-        )
-    )
     return actions
 
 
@@ -98,6 +130,9 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("out", default_value="out/run"),
             DeclareLaunchArgument("labeler", default_value="oracle"),
             DeclareLaunchArgument("record", default_value="recorder"),
+            DeclareLaunchArgument("resume", default_value="false"),
+            DeclareLaunchArgument("max_restarts", default_value="3"),
+            DeclareLaunchArgument("respawn_delay", default_value="1.0"),
             OpaqueFunction(function=nodes),
         ]
     )

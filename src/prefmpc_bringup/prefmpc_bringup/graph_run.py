@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
@@ -31,6 +32,7 @@ from prefmpc_plant import graph
 from prefmpc_plant.graph_node import GraphNode
 
 FINAL_SPIN = 0.5  # s the graph keeps running after the learner finished, for the recorder
+RESTART_DELAY = 0.5  # s before a node that died is started again (--processes)
 TYPE_DESCRIPTION_PARAM = "start_type_description_service"  # rclpy's switch of that service
 # node name -> its class, for running it in this process
 NODE_CLASSES = {
@@ -69,6 +71,9 @@ class RunSettings:
     labeler: str = "oracle"
     record: bool = True
     executor: str = "single"
+    max_restarts: int = 3
+    """--processes: restarts of each node in a run (a learner only when killed by a signal, then
+    with ``resume``); one more exit ends the run with the reason. 0: the first exit does."""
     parameter_services: bool = False
     """One-process mode: give each node rclpy's six parameter services (``ros2 param``) and its
     type-description service (``~/get_type_description``). Off by default: the nodes read their
@@ -185,17 +190,46 @@ def ros_args(settings: RunSettings, node: str) -> list[str]:
     return args
 
 
-def start_process(settings: RunSettings, name: str) -> subprocess.Popen:
-    """Start one node through its executable; its output goes to <out>/logs/<name>.log."""
+def start_process(settings: RunSettings, name: str, mode: str = "w") -> subprocess.Popen:
+    """Start one node through its executable; its output goes to <out>/logs/<name>.log
+    (appended to with ``mode="a"``, as for a restart)."""
     logs = settings.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    with (logs / f"{name}.log").open("w") as log:
+    with (logs / f"{name}.log").open(mode) as log:
         return subprocess.Popen(
             [str(executable(name)), *ros_args(settings, name)],
             stdout=log,
             stderr=subprocess.STDOUT,
             env=os.environ.copy(),
         )
+
+
+def restart(
+    settings: RunSettings, name: str, dead: subprocess.Popen, restarts: dict[str, int]
+) -> subprocess.Popen:
+    """Start the node `name` that exited again (RuntimeError once it used its restarts). What
+    it needs it gets back: the MPC the latched theta, the learner its durable labels (resume);
+    the episode the plant lost and a label request lost by a labeller, the learner asks again.
+    A restarted recorder writes a bag folder of its own, OUT/bag.restart<N>."""
+    logs = settings.out / "logs"
+    if restarts[name] >= settings.max_restarts:
+        raise RuntimeError(
+            f"node {name} exited (code {dead.returncode}) after {restarts[name]} restarts; "
+            f"see {logs / name}.log"
+        )
+    restarts[name] += 1
+    print(
+        f"[supervisor] {name} exited (code {dead.returncode}); restart "
+        f"{restarts[name]}/{settings.max_restarts}",
+        flush=True,
+    )
+    if name == "learner":
+        settings.overrides.setdefault("learner", {})["resume"] = True
+    elif name == "recorder":
+        output = settings.out / f"bag.restart{restarts[name]}"
+        settings.overrides.setdefault("recorder", {})["output"] = str(output)
+    time.sleep(RESTART_DELAY)
+    return start_process(settings, name, mode="a")
 
 
 def stop_processes(processes: list[subprocess.Popen]) -> None:
@@ -223,12 +257,14 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
     try:
         for name in settings.nodes:
             processes[name] = start_process(settings, name)
-        learner = processes["learner"]
-        while learner.poll() is None:
+        restarts = dict.fromkeys(processes, 0)
+        while True:
             executor.spin_once(timeout_sec=0.1)
-            crashed = [n for n, p in processes.items() if n != "learner" and p.poll() is not None]
-            if crashed:
-                raise RuntimeError(f"node(s) {crashed} exited early; see {settings.out / 'logs'}")
+            learner = processes["learner"]
+            if learner.poll() is not None and learner.returncode >= 0:
+                break  # done, or stopped on an error that a restart would repeat
+            for name in [n for n, p in processes.items() if p.poll() is not None]:
+                processes[name] = restart(settings, name, processes[name], restarts)
         if learner.returncode != 0:
             raise RuntimeError(
                 f"the learner failed (exit {learner.returncode}); see {settings.out / 'logs'}"

@@ -40,6 +40,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--processes", action="store_true", help="each node in its own OS process")
     parser.add_argument(
+        "--max-restarts",
+        type=int,
+        default=3,
+        metavar="N",
+        help="--processes: restart each node that dies up to N times [3] (the learner, when "
+        "killed, with its durable labels); 0: the first exit ends the run",
+    )
+    parser.add_argument(
         "--params", type=Path, help="a parameter file instead of the bringup's config/graph.yaml"
     )
     parser.add_argument(
@@ -174,6 +182,7 @@ def main(args: argparse.Namespace) -> int:
         executor=args.executor,
         labeler=args.labeler,
         parameter_services=args.parameter_services,
+        max_restarts=args.max_restarts,
     )
     if args.params:
         settings.params_file = args.params
@@ -215,7 +224,7 @@ def main(args: argparse.Namespace) -> int:
 def save_run(out: Path, args: argparse.Namespace, run_overrides: dict[str, Any]) -> None:
     """OUT/run.json: what `--resume OUT` needs to start the same run again."""
     names = ("strategy", "iterations", "seed", "processes", "params", "labeler", "no_record",
-             "executor", "parameter_services")  # fmt: skip
+             "executor", "parameter_services", "max_restarts")  # fmt: skip
     saved = {name: getattr(args, name) for name in names}
     saved["params"] = str(saved["params"]) if saved["params"] else None
     (out / RUN_FILE).write_text(

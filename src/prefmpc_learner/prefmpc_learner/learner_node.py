@@ -4,7 +4,8 @@ For each trajectory the loop needs, the learner publishes the theta of the contr
 /mpc/theta (a new version; it waits for the MPC's acknowledgement on /mpc/theta_status), resets
 the plant at x0 through /plant/reset, and collects /plant/state and /mpc/control for the
 episode's N steps. A trajectory counts only if every control carries the expected theta version;
-an episode with mixed versions is rerun. Labels come from /prefmpc/compare (the oracle or a
+an episode with mixed versions, or lost (no record within `episode_timeout`: a plant or MPC that
+died and is restarted), is rerun. Labels come from /prefmpc/compare (the oracle or a
 person), asked asynchronously; each one is written durably (labels.jsonl) before it counts.
 After each retraining the learner publishes the kept theta and /learner/status. With `resume`,
 a label already in labels.jsonl (a run whose learner died) is taken from there and not asked
@@ -49,6 +50,7 @@ from prefmpc_plant import graph
 from prefmpc_plant.graph_node import GraphNode
 from prefmpc_plant.model import DEFAULT_PLANT
 from prefmpc_plant.plant_node import make_plant
+from prefmpc_plant.spin import quiet_cleanup
 
 WATCHDOG_MIN_DELAY = 0.005  # s: the watchdog fires at the earliest deadline, at most this often
 GRAPH_STRATEGIES = tuple(s for s in STRATEGIES if s != "full")
@@ -61,6 +63,10 @@ LABELS = {
 
 class GraphError(RuntimeError):
     """The graph did not do what the learner needs (a refused reset, a rejected theta, ...)."""
+
+
+class TimedOutError(GraphError):
+    """Nothing came within the timeout (a node died and is being restarted, or is gone)."""
 
 
 def summary_dict(
@@ -152,6 +158,7 @@ class LearnerNode(GraphNode):
         self.stored_labels = {r["query_id"]: r for r in self.labels.load()} if resume else {}
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.version = 0
+        self.mpc_version = 0  # the newest theta version the MPC reported using
         self.active_controller: str | None = None
         self.episode_id = 0
         self.episode_steps = 0
@@ -219,6 +226,9 @@ class LearnerNode(GraphNode):
         except ValueError:
             self.get_logger().warning(f"theta status ignored: version {values['version']!r:.40}")
             return
+        active = values.get("active_version", "")
+        if msg.name == "mpc/theta" and active.isdecimal() and int(active) < 2**31:
+            self.mpc_version = max(self.mpc_version, int(active))
         future = self.acks.get(version)
         if future is not None and not future.done():
             future.set_result(msg)
@@ -278,15 +288,17 @@ class LearnerNode(GraphNode):
                 horizon=task.n_steps,
                 purpose=f"{purpose} {controller} {state_id}",
             )
-            response = await self.within(
-                self.reset_client.call_async(request), self.episode_timeout, "plant reset"
-            )
-            if not response.accepted:
-                raise GraphError(f"plant refused episode {self.episode_id}: {response.reason}")
             try:
+                response = await self.within(
+                    self.reset_client.call_async(request), self.episode_timeout, "plant reset"
+                )
+                if not response.accepted:
+                    raise GraphError(f"plant refused episode {self.episode_id}: {response.reason}")
                 record = await self.within(self.episode_done, self.episode_timeout, "episode")
             except MalformedEpisodeError as exc:
                 problem = f"sent a record that does not fit: {exc}"
+            except TimedOutError as exc:  # a plant or MPC that died: the episode is lost
+                problem = f"was lost ({exc})"
             else:
                 mixed = record.mixed_versions(version)
                 if not mixed:
@@ -315,18 +327,28 @@ class LearnerNode(GraphNode):
         return await self.publish_theta(theta, controller, strategy, iteration)
 
     async def publish_theta(self, theta: Theta, controller: str, strategy: str, k: int) -> int:
-        self.version += 1
-        version = self.version
-        self.acks[version] = ack = Future()
-        msg = theta_message(theta, version, strategy=strategy, iteration=k, controller=controller)
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.theta_pub.publish(msg)
-        status = await self.within(ack, self.episode_timeout, f"acknowledgement of theta {version}")
-        del self.acks[version]
-        if status.level != DiagnosticStatus.OK:
+        """Publish a theta as a version newer than any the MPC has used (a restarted learner
+        starts above the MPC's), and wait for the MPC's acknowledgement."""
+        for attempt in (1, 2):
+            self.version = max(self.version, self.mpc_version) + 1
+            version = self.version
+            self.acks[version] = ack = Future()
+            msg = theta_message(
+                theta, version, strategy=strategy, iteration=k, controller=controller
+            )
+            msg.header.stamp = self.get_clock().now().to_msg()
+            self.theta_pub.publish(msg)
+            status = await self.within(
+                ack, self.episode_timeout, f"acknowledgement of theta {version}"
+            )
+            del self.acks[version]
+            if status.level == DiagnosticStatus.OK:
+                self.active_controller = controller
+                return version
+            if attempt == 1 and self.mpc_version >= version:
+                continue  # the MPC had a newer version (this learner restarted): go above it
             raise GraphError(f"the MPC rejected theta {version} ({controller}): {status.message}")
-        self.active_controller = controller
-        return version
+        raise AssertionError("unreachable")
 
     async def publish_learned(self, record: IterationRecord) -> None:
         """After a retraining: the kept theta as the current learned one, and the status."""
@@ -443,7 +465,7 @@ class LearnerNode(GraphNode):
         """Await `future`; fail with GraphError after `timeout` wall seconds (0 = no limit)."""
         if timeout <= 0:
             return await future
-        entry = (time.monotonic() + timeout, future, GraphError(f"no {what} within {timeout} s"))
+        entry = (time.monotonic() + timeout, future, TimedOutError(f"no {what} within {timeout} s"))
         self.add_deadline(entry)
         try:
             return await future
@@ -496,6 +518,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         return 1
     finally:
+        quiet_cleanup()  # no traceback from a second Ctrl-C (ros2 launch sends one)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

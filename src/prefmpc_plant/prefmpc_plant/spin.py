@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable
 
 import rclpy
@@ -21,7 +22,15 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
     except ExternalShutdownException:
         return 1
     finally:
+        quiet_cleanup()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def quiet_cleanup() -> None:
+    """Ignore further Ctrl-C from here on: `ros2 launch` sends its SIGINT after the terminal's,
+    and one arriving in `destroy_node` would end the cleanup with a KeyboardInterrupt
+    traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
