@@ -151,10 +151,13 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
     calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
     got = [json.loads(line) for line in labels.read_text().splitlines()]
     assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
-    # the recordings before and after the recorder's restart both read
+    # the recordings before and after the recorder's restart both read, and report
     first, second = read_recording(out / "bag"), read_recording(out / "bag.restart1")
     assert first.messages
     assert second.messages
+    assert first.truncated
+    for bag in ("bag", "bag.restart1"):
+        assert main(["report", str(out / bag), "--no-figures", "--out", str(tmp_path / bag)]) == 0
     for node in set(killed):
         TALLY[f"SIGKILL {node} (supervised)"].update(
             {"injected": killed.count(node), "runs completed": 1, "labels lost": 0,
