@@ -73,6 +73,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pool-size", type=int, default=280, help="unlabeled pool pairs")
     parser.add_argument("--eval-states", type=int, default=10, help="evaluation states")
     parser.add_argument("--test-states", type=int, default=200, help="held-out test states")
+    parser.add_argument(
+        "--curve-states",
+        type=int,
+        default=50,
+        help="the first this many test states evaluate every theta^k (test curves, labels to "
+        "a target)",
+    )
     parser.add_argument("--batch", type=int, default=1, help="labels per AL iteration (n_k)")
     parser.add_argument("--horizon", type=int, default=30, help="MPC prediction horizon")
     parser.add_argument("--steps", type=int, default=30, help="closed-loop steps N")
@@ -99,6 +106,7 @@ def main(args: argparse.Namespace) -> int:
             flip_probs=ex.parse_floats(args.flip_probs, "flip probabilities"),
             beta=args.beta,
             n_test=args.test_states,
+            n_curve=args.curve_states,
             plant=args.plant,
             al=ALConfig(
                 n_controllers=args.controllers,

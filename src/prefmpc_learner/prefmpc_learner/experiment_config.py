@@ -95,6 +95,7 @@ class ExperimentConfig:
         beta: Bradley-Terry rationality of the oracle on the settling-time difference
             (P(first preferred) = sigmoid(beta * dk)); None = the hard decision.
         n_test: number of held-out test initial states.
+        n_curve: the first this many test states evaluate every theta^k (the test curves).
         plant: plant name or YAML path (`prefmpc_plant.model.plant_by_name`).
         al: sizes and training settings of every loop (its ``seed``, ``strategies``,
             ``recipe`` and ``diversity`` are set per seed / per run; its acquisition and QS
@@ -108,6 +109,7 @@ class ExperimentConfig:
     flip_probs: tuple[float, ...] = (0.0,)
     beta: float | None = None
     n_test: int = 200
+    n_curve: int = 50
     plant: str = "oscillating_masses"
     al: ALConfig = dataclasses.field(default_factory=lambda: ALConfig(recipe="prefmpc"))
 
@@ -125,8 +127,9 @@ class ExperimentConfig:
             raise ValueError("bad acquisition or qs_x0")
         if self.beta is not None and not self.beta > 0.0:
             raise ValueError("beta must be > 0")
-        if self.n_test < 1:
-            raise ValueError("n_test must be >= 1")
+        if self.n_test < 1 or not 1 <= self.n_curve:
+            raise ValueError("n_test and n_curve must be >= 1")
+        object.__setattr__(self, "n_curve", min(self.n_curve, self.n_test))
 
     @property
     def noisy(self) -> bool:
@@ -162,6 +165,7 @@ class ExperimentConfig:
             "beta": self.beta,
             "runs": [r.name for r in self.runs()],
             "n_test": self.n_test,
+            "n_curve": self.n_curve,
             "plant": self.plant,
             "al": jsonable(al),
         }

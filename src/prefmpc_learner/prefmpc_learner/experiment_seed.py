@@ -13,9 +13,10 @@ Documented choices:
   the per-step MPC.
 - Best C^0: the C^0 member with the smallest max settling time on the evaluation states
   (never the test states), ties to the smaller mean, then to the lower index.
-- Every theta^k of every run is also simulated from the test states (``test_curve``: mean
-  settling and unsettled count per iteration): the labels-to-target table and the figure of
-  test settling against labels come from it. Only the final theta is used for the headline
+- Every theta^k of every run is also simulated from the first ``n_curve`` test states
+  (``test_curve``: mean settling and unsettled count per iteration): the labels-to-target table
+  and the figure of test settling against labels come from it (a subset: the learned thetas of
+  the paper's recipe under label noise make QPs that cost up to 10x more to solve). Only the final theta is used for the headline
   numbers; nothing on the test states feeds back into learning or selection.
 """
 
@@ -109,9 +110,9 @@ def run_seed(
         loop = ALLoop(problem, run.strategy, run.al(al), loop_rng, run.name)
         res = drive(loop, simulator, oracle, caches.setdefault(run.flip_prob, {}))
         final = res.final
-        curve = [score(h.theta, test_x0) for h in res.history[:-1]]
+        curve = [score(h.theta, test_x0[: config.n_curve]) for h in res.history[:-1]]
         tests[run.name] = score(final.theta, test_x0)
-        curve.append(tests[run.name])
+        curve.append(tuple(a[: config.n_curve] for a in tests[run.name]))
         runs[run.name] = {
             "recipe": run.recipe,
             "strategy": run.strategy,

@@ -16,9 +16,10 @@ Documented choices:
 - Paired differences: per seed, controller minus reference (the runs share the seed's
   problem, test states and loop generator), then `ci95`; against "random" and against the best
   C^0, each within the same recipe and noise level.
-- Labels to a target: per seed, the smallest number of labels at which theta^k's test mean
-  settling is at most the target (the best C^0's, or "full"'s of the same recipe and noise);
-  a seed where the run never reaches it counts as not reached.
+- Labels to a target: per seed, the smallest number of labels at which theta^k's mean
+  settling on the first ``n_curve`` test states is at most the target's on the same states (the
+  best C^0, or "full" of the same recipe and noise); a seed where the run never reaches it
+  counts as not reached.
 """
 
 from __future__ import annotations
@@ -196,12 +197,15 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
     for n in runs:
         if meta[n]["strategy"] == "full":
             continue
-        best_c0 = [s["best_c0"]["final"]["test"]["mean_settling"] for s in seeds]
+        n_curve = doc["config"]["n_curve"]
+        best_c0 = [
+            float(np.mean(s["best_c0"]["final"]["test"]["settling"][:n_curve])) for s in seeds
+        ]
         pairs = zip(seeds, best_c0, strict=True)
         entry = {"best_c0": _reached([_labels_to(block(s, n), t) for s, t in pairs])}
         full = fulls.get(group(n))
         if full is not None:
-            full_t = [s["strategies"][full]["final"]["test"]["mean_settling"] for s in seeds]
+            full_t = [s["strategies"][full]["test_curve"]["mean_settling"][-1] for s in seeds]
             pairs = zip(seeds, full_t, strict=True)
             entry["full"] = _reached([_labels_to(block(s, n), t) for s, t in pairs])
         targets[n] = entry

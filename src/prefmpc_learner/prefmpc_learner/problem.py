@@ -19,6 +19,8 @@ from prefmpc_mpc.theta import Theta
 
 __all__ = [
     "ACQUISITIONS",
+    "MATRICES",
+    "PENALTIES",
     "QS_X0",
     "RECIPES",
     "TERMINALS",
@@ -33,6 +35,8 @@ RECIPES = ("paper", "prefmpc")
 ACQUISITIONS = ("ud", "bald")
 QS_X0 = ("farthest", "uniform", "uncertain")
 TERMINALS = ("dare", "learned")
+MATRICES = ("diagonal", "full")
+PENALTIES = ("ridge", "trace")
 
 TrajKey = tuple[str, str]
 """(controller_id, state_id) of a trajectory."""
@@ -44,9 +48,12 @@ class ALConfig:
 
     ``recipe`` picks how a theta is learned from the labels (`prefmpc_learner.recipes`):
     "paper" (two Adam + L-BFGS-B fits, the better on the evaluation states kept) or "prefmpc"
-    (one certified convex fit, rho by cross-validated log-likelihood over ``rho_grid`` with
-    ``cv_folds`` folds, a stabilizing MPC theta: Q and R floored at ``floor`` of their scale,
-    terminal cost from the DARE when ``terminal`` is "dare"). ``acquisition`` is the pool
+    (one certified convex fit of ``matrices`` "diagonal" or "full" Q, R, P with the ``penalty``
+    rho ||w||^2 ("ridge") or rho (tr Q + tr R + tr P) ("trace", the paper's), rho by
+    cross-validated log-likelihood over ``rho_grid`` with ``cv_folds`` folds; and a stabilizing
+    MPC theta: Q and R normalized to mean eigenvalue 1 and floored at ``floor_labels / n`` for n
+    labels (a scale-free lower bound that fades as labels accumulate), terminal cost from the
+    DARE when ``terminal`` is "dare"). ``diagonal`` is the paper recipe's option. ``acquisition`` is the pool
     score: "ud" (the paper's U x D^k) or "bald" (expected information gain under a bootstrap
     ensemble of ``ensemble`` fits, prefmpc recipe only). ``qs_x0``: how query synthesis picks its
     state: "farthest" (eq:greedy_dist), "uniform" (the ablation) or "uncertain" (the state and
@@ -76,11 +83,13 @@ class ALConfig:
     acquisition: str = "ud"
     qs_x0: str = "farthest"
     qs_x0_candidates: int = 8
-    rho_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+    rho_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
     cv_folds: int = 5
     ensemble: int = 16
     terminal: str = "dare"
-    floor: float = 1e-3
+    floor_labels: float = 1.5
+    matrices: str = "diagonal"
+    penalty: str = "ridge"
 
     def __post_init__(self) -> None:
         choices = {
@@ -88,13 +97,19 @@ class ALConfig:
             "acquisition": ACQUISITIONS,
             "qs_x0": QS_X0,
             "terminal": TERMINALS,
+            "matrices": MATRICES,
+            "penalty": PENALTIES,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.recipe == "paper" and (self.acquisition == "bald" or self.qs_x0 == "uncertain"):
             raise ValueError("bald and uncertain QS need a posterior: use recipe='prefmpc'")
+        if self.penalty == "ridge" and self.matrices != "diagonal":
+            raise ValueError("the ridge penalty is implemented for diagonal matrices only")
         object.__setattr__(self, "rho_grid", tuple(float(r) for r in self.rho_grid))
+        if self.floor_labels < 0.0:
+            raise ValueError("floor_labels must be >= 0")
         if not self.rho_grid or min(self.rho_grid) <= 0.0:
             raise ValueError("rho_grid needs at least one positive value")
         if self.cv_folds < 2 or self.ensemble < 2 or self.qs_x0_candidates < 1:

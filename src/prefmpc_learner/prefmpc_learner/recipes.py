@@ -22,12 +22,16 @@ from typing import Any
 
 import numpy as np
 
-from prefmpc_learner.convex_fit import fit_many, log_likelihood
+from prefmpc_learner import convex_fit, diagonal_fit
+from prefmpc_learner.convex_fit import log_likelihood
 from prefmpc_learner.problem import ALConfig
 from prefmpc_mpc.stability import stabilizing_theta
 from prefmpc_mpc.theta import Theta
 
-__all__ = ["Candidate", "cv_folds", "fit_paper", "fit_prefmpc"]
+__all__ = ["FLOOR_MIN", "Candidate", "cv_folds", "fit_paper", "fit_prefmpc"]
+
+FLOOR_MIN = 1e-3
+"""Smallest floor of Q and R (relative to their mean eigenvalue) given to the MPC."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +81,15 @@ def cv_folds(n: int, k: int) -> np.ndarray:
     return np.arange(n) % max(1, min(k, n))
 
 
+def _fit_many(config: ALConfig, fT, fS, y, weights, rho, nu: int) -> list:
+    """The certified solver of the configured problem: `diagonal_fit` for diagonal matrices with
+    the ridge penalty, `convex_fit` (PSD blocks, trace penalty) otherwise."""
+    if config.penalty == "ridge":
+        return diagonal_fit.fit_many(fT, fS, y, weights, rho, nu=nu)
+    return convex_fit.fit_many(fT, fS, y, weights, rho, diagonal=config.matrices == "diagonal",
+                               nu=nu)  # fmt: skip
+
+
 def fit_prefmpc(
     config: ALConfig,
     fT: np.ndarray,
@@ -87,10 +100,12 @@ def fit_prefmpc(
     *,
     rng: np.random.Generator,
 ) -> Candidate:
-    """prefmpc's fit: rho by K-fold CV log-likelihood, then one certified fit on every label.
+    """prefmpc's fit: rho by K-fold CV log-likelihood, then the certified fit on every label.
 
     Every fit of the grid (K folds and the full data, for every rho) is one batched call; rho*
-    maximizes the mean held-out log-likelihood (ties: the larger rho, the simpler model). With
+    maximizes the mean held-out log-likelihood (ties: the larger rho, the simpler model). The
+    MPC gets `stabilizing_theta` with the floor ``floor_labels / n`` (at least `FLOOR_MIN`): a
+    scale-free lower bound on Q and R that fades as labels accumulate. With
     ``config.acquisition == "bald"`` a bootstrap ensemble (multinomial weights from ``rng``) of
     certified fits at rho* is the posterior; otherwise ``rng`` is not used.
     """
@@ -101,9 +116,8 @@ def fit_prefmpc(
     k = int(folds.max()) + 1
     masks = [folds != f for f in range(k)] if k > 1 else []
     weights = np.array([*masks, np.ones(n, bool)], dtype=float)
-    W = np.repeat(weights, grid.size, axis=0)
-    rhos = np.tile(grid, weights.shape[0])
-    fits = fit_many(fT, fS, y, W, rhos, diagonal=config.diagonal, nu=nu)
+    fits = _fit_many(config, fT, fS, y, np.repeat(weights, grid.size, axis=0),
+                     np.tile(grid, weights.shape[0]), nu)  # fmt: skip
     score = np.zeros(grid.size)
     for f in range(len(masks)):
         held = folds == f
@@ -115,11 +129,11 @@ def fit_prefmpc(
     ensemble = None
     if config.acquisition == "bald":
         counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
-        boot = fit_many(fT, fS, y, counts, grid[best], diagonal=config.diagonal, nu=nu)
+        boot = _fit_many(config, fT, fS, y, counts, grid[best], nu)
         ensemble = np.stack([b.w for b in boot])
-    theta = stabilizing_theta(A, B, final.Q, final.R, final.P, floor=config.floor,
+    floor = max(FLOOR_MIN, config.floor_labels / n)
+    theta = stabilizing_theta(A, B, final.Q, final.R, final.P, floor=floor,
                               terminal=config.terminal)  # fmt: skip
-    worst_gap = max(float(f.rel_gap) for f in fits)
     return Candidate(
         theta=theta,
         weights=np.asarray(final.w, dtype=float),
@@ -128,9 +142,10 @@ def fit_prefmpc(
         fit={
             "recipe": "prefmpc",
             "rho": float(grid[best]),
+            "floor": floor,
             "cv_loglik": [float(s) for s in score],
             "rel_gap": float(final.rel_gap),
-            "worst_rel_gap": worst_gap,
-            "n_fits": len(fits) + (0 if ensemble is None else ensemble.shape[0]),
+            "worst_rel_gap": max(float(f.rel_gap) for f in fits),
+            "n_fits": len(fits) + (0 if ensemble is None else len(ensemble)),
         },
     )

@@ -108,7 +108,7 @@ def tables_markdown(doc: dict[str, Any]) -> str:
     if targets:
         out += ["## Labels needed to reach a target (test mean settling <= target)", "",
                 "Per seed the smallest number of labels at which theta^k reaches the target; "
-                "reached: seeds that reach it within the budget; labels: mean ± CI over those.",
+                "reached: seeds that reach it within the budget; labels: their mean (and CI).",
                 ""]  # fmt: skip
         rows = []
         for name, t in targets.items():

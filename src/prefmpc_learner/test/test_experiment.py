@@ -139,7 +139,10 @@ def test_matches_run_direct():
     for name, res in direct.items():
         run = seed["strategies"][f"paper/{name}"]
         assert run["theta"] == res.final.theta.to_dict()
-        assert run["history"] == [json.loads(json.dumps(h.as_dict())) for h in res.history]
+        expected = [json.loads(json.dumps(h.as_dict())) for h in res.history]
+        for h in expected:  # the experiment names its loops "<recipe>/<strategy>"
+            h["controller_id"] = f"paper/{h['controller_id']}"
+        assert run["history"] == expected
 
 
 def test_compare_to_full_definition():

@@ -1,0 +1,175 @@
+"""Certified fit of eq:learn:prob with diagonal Q, R, P and a ridge penalty (prefmpc's default).
+
+With d = (diag Q, diag R, diag P) >= 0 the surrogate is sigma(T) = phi_d(T) . d (the diagonal
+columns of `surrogate.features`) and the problem
+
+    minimize_d  F(d) = (1/sum s) sum_l s_l (softplus(z_l) - y_l z_l) + rho ||d||^2,  d >= 0,
+    z_l = g_l . d,  g_l = phi_d(S_l) - phi_d(T_l)
+
+is strongly convex (modulus 2 rho): its minimiser is unique, so the fit is a function of the
+labels alone. Why ridge and not the paper's trace penalty rho (tr Q + tr R + tr P): on a
+diagonal that is an l1 norm, which zeroes entries; measured on this plant it zeroed every
+position weight on some seeds, leaving an MPC that penalizes only velocities and never settles
+(see the README). Solved by projected Newton (Bertsekas 1982) in JAX, vmapped over problems
+that share the rows and differ in weights s and rho (cross-validation folds x rho grid,
+bootstrap ensembles), with a fixed number of iterations and rows padded to power-of-two
+capacities (compiled once per shape).
+
+Certificate: strong convexity gives F(d') >= F(d) + g.(d' - d) + rho ||d' - d||^2 for every
+feasible d', so F(d) - F* <= sum_i max over t >= -d_i of -(g_i t + rho t^2), which is
+g_i^2 / (4 rho) where the unconstrained step stays feasible and g_i d_i - rho d_i^2 otherwise:
+a rigorous bound from the gradient alone.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from prefmpc_learner import surrogate  # noqa: F401  (float64 and single-threaded XLA first)
+from prefmpc_learner.surrogate import capacity
+
+__all__ = ["DiagonalFit", "diagonal_columns", "fit_many"]
+
+ITERATIONS = 100
+"""Projected Newton steps per problem: ~10-20 typically, up to ~60 for separable labels at
+rho = 1e-5 (the optimum is far from the start); once converged a step changes nothing."""
+STEPS = jnp.asarray(0.5 ** np.arange(30))
+"""Step sizes tried by the line search, largest first."""
+CERTIFIED_REL_GAP = 1e-6
+
+
+class DiagonalFit(NamedTuple):
+    """One certified fit: the matrices, the full-width weights w = (vec Q, vec R, vec P), the
+    objective, the certified bound ``gap`` on F - F*, and ``rel_gap`` = gap / max(1, |F|)."""
+
+    Q: np.ndarray
+    R: np.ndarray
+    P: np.ndarray
+    w: np.ndarray
+    loss: float
+    gap: float
+    rel_gap: float
+    converged: bool
+    rho: float
+
+
+def diagonal_columns(nx: int, nu: int) -> np.ndarray:
+    """Columns of `surrogate.features` that hold the diagonals of Q, R and P (in that order)."""
+    q = [i * nx + i for i in range(nx)]
+    r = [nx * nx + i * nu + i for i in range(nu)]
+    p = [nx * nx + nu * nu + i * nx + i for i in range(nx)]
+    return np.array(q + r + p)
+
+
+def _objective(d, G, y, s, rho):
+    z = G @ d
+    return jnp.sum(s * (jax.nn.softplus(z) - y * z)) + rho * (d @ d)
+
+
+def _gap(d, g, rho):
+    """The strong-convexity bound on F(d) - F* (see the module docstring)."""
+    t = -g / (2.0 * rho)
+    inside = t >= -d
+    return jnp.sum(jnp.where(inside, g * g / (4.0 * rho), g * d - rho * d * d))
+
+
+@partial(jax.jit, static_argnames=("iterations",))
+def _fit_batch(G, y, S, rho, *, iterations: int):
+    """Projected Newton for every (weights, rho) row; returns d, F, gap per problem."""
+
+    def one(s, r):
+        s = s / jnp.sum(s)
+        m = G.shape[1]
+
+        def step(d, _):
+            z = G @ d
+            p = jax.nn.sigmoid(z)
+            g = G.T @ (s * (p - y)) + 2.0 * r * d
+            active = (d <= 1e-14) & (g > 0.0)
+            H = (G.T * (s * p * (1.0 - p))) @ G + 2.0 * r * jnp.eye(m)
+            free = ~active
+            Hf = jnp.where(free[:, None] & free[None, :], H, jnp.eye(m))
+            dx = -jnp.linalg.solve(Hf, jnp.where(free, g, 0.0))
+            f0 = _objective(d, G, y, s, r)
+            # Armijo backtracking on the projection arc, every step size at once; candidates:
+            # the Newton direction and (where its reduced Hessian misleads near a bound) the
+            # gradient direction scaled by the Hessian's norm
+            lipschitz = jnp.linalg.norm(H, ord=2)
+            dirs = jnp.stack([dx, -g / lipschitz])
+            trials = jnp.maximum(
+                d[None, None, :] + STEPS[None, :, None] * dirs[:, None, :], 0.0
+            ).reshape(-1, m)
+            f1 = jax.vmap(lambda t: _objective(t, G, y, s, r))(trials)
+            ok = f1 <= f0 + 1e-4 * ((trials - d[None, :]) @ g)
+            pick = jnp.where(ok.any(), jnp.argmax(ok), jnp.argmin(f1))
+            return jnp.where(f1[pick] <= f0, trials[pick], d), None
+
+        d0 = jnp.ones(m)
+        d, _ = jax.lax.scan(step, d0, None, length=iterations)
+        z = G @ d
+        g = G.T @ (s * (jax.nn.sigmoid(z) - y)) + 2.0 * r * d
+        return d, _objective(d, G, y, s, r), _gap(d, g, r)
+
+    return jax.vmap(one)(S, rho)
+
+
+def fit_many(
+    features_T,
+    features_S,
+    labels,
+    weights,
+    rho,
+    *,
+    nu: int,
+    iterations: int = ITERATIONS,
+) -> list[DiagonalFit]:
+    """Solve K instances (rows of ``weights``, entries of ``rho``) on the same labelled pairs.
+
+    Args:
+        features_T, features_S: (n, F) `surrogate.features` of the first / second trajectories.
+        labels: (n,) y in [0, 1] (1: T preferred; 0.5: a tie, a soft label).
+        weights: (K, n) sample weights >= 0 (0 leaves a row out; counts = a bootstrap).
+        rho: scalar or (K,) ridge weights > 0.
+        nu: number of inputs (F = 2 nx^2 + nu^2).
+    """
+    fT = np.asarray(features_T, dtype=float)
+    G_full = np.asarray(features_S, dtype=float) - fT
+    n, F = G_full.shape
+    nx = int(round(np.sqrt((F - nu * nu) / 2)))
+    cols = diagonal_columns(nx, nu)
+    S = np.atleast_2d(np.asarray(weights, dtype=float))
+    K = S.shape[0]
+    rhos = np.broadcast_to(np.asarray(rho, dtype=float), (K,)).copy()
+    if not np.all(rhos > 0.0) or S.shape[1] != n or np.any(S < 0.0):
+        raise ValueError("need rho > 0 and (K, n) non-negative weights")
+    cap = capacity(n)
+    G = np.zeros((cap, cols.size))
+    G[:n] = G_full[:, cols]
+    yp = np.zeros(cap)
+    yp[:n] = np.asarray(labels, dtype=float)
+    Sp = np.zeros((K, cap))
+    Sp[:, :n] = S
+    d, loss, gap = (
+        np.asarray(a)
+        for a in _fit_batch(
+            jnp.asarray(G),
+            jnp.asarray(yp),
+            jnp.asarray(Sp),
+            jnp.asarray(rhos),
+            iterations=int(iterations),
+        )  # fmt: skip
+    )
+    out = []
+    for k in range(K):
+        dq, dr, dp = np.split(d[k], [nx, nx + nu])
+        Q, R, P = np.diag(dq), np.diag(dr), np.diag(dp)
+        w = np.concatenate([Q.ravel(), R.ravel(), P.ravel()])
+        rel = float(gap[k]) / max(1.0, abs(float(loss[k])))
+        out.append(DiagonalFit(Q, R, P, w, float(loss[k]), float(gap[k]), rel,
+                               rel <= CERTIFIED_REL_GAP, float(rhos[k])))  # fmt: skip
+    return out
