@@ -140,7 +140,7 @@ def fit_many(
     fT = np.asarray(features_T, dtype=float)
     G_full = np.asarray(features_S, dtype=float) - fT
     n, F = G_full.shape
-    nx = int(round(np.sqrt((F - nu * nu) / 2)))
+    nx = round(np.sqrt((F - nu * nu) / 2))
     cols = diagonal_columns(nx, nu)
     S = np.atleast_2d(np.asarray(weights, dtype=float))
     K = S.shape[0]
@@ -154,16 +154,8 @@ def fit_many(
     yp[:n] = np.asarray(labels, dtype=float)
     Sp = np.zeros((K, cap))
     Sp[:, :n] = S
-    d, loss, gap = (
-        np.asarray(a)
-        for a in _fit_batch(
-            jnp.asarray(G),
-            jnp.asarray(yp),
-            jnp.asarray(Sp),
-            jnp.asarray(rhos),
-            iterations=int(iterations),
-        )  # fmt: skip
-    )
+    arrays = (jnp.asarray(a) for a in (G, yp, Sp, rhos))
+    d, loss, gap = (np.asarray(a) for a in _fit_batch(*arrays, iterations=int(iterations)))
     out = []
     for k in range(K):
         dq, dr, dp = np.split(d[k], [nx, nx + nu])

@@ -127,7 +127,7 @@ class ExperimentConfig:
             raise ValueError("bad acquisition or qs_x0")
         if self.beta is not None and not self.beta > 0.0:
             raise ValueError("beta must be > 0")
-        if self.n_test < 1 or not 1 <= self.n_curve:
+        if self.n_test < 1 or self.n_curve < 1:
             raise ValueError("n_test and n_curve must be >= 1")
         object.__setattr__(self, "n_curve", min(self.n_curve, self.n_test))
 

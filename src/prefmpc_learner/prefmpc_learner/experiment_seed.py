@@ -16,8 +16,9 @@ Documented choices:
 - Every theta^k of every run is also simulated from the first ``n_curve`` test states
   (``test_curve``: mean settling and unsettled count per iteration): the labels-to-target table
   and the figure of test settling against labels come from it (a subset: the learned thetas of
-  the paper's recipe under label noise make QPs that cost up to 10x more to solve). Only the final theta is used for the headline
-  numbers; nothing on the test states feeds back into learning or selection.
+  the paper's recipe under label noise make QPs that cost up to 10x more to solve). Only the
+  final theta is used for the headline numbers; nothing on the test states feeds back into
+  learning or selection.
 """
 
 from __future__ import annotations
