@@ -54,10 +54,11 @@ class ALConfig:
     MPC theta: Q and R normalized to mean eigenvalue 1 and floored at ``floor_labels / n`` for n
     labels (a scale-free lower bound that fades as labels accumulate), terminal cost from the
     DARE when ``terminal`` is "dare"). ``diagonal`` is the paper recipe's option.
-    ``acquisition`` is the pool score: "ud" (the paper's U x D^k) or "bald" (expected information gain under a bootstrap
-    ensemble of ``ensemble`` fits, prefmpc recipe only). ``qs_x0``: how query synthesis picks its
-    state: "farthest" (eq:greedy_dist), "uniform" (the ablation) or "uncertain" (the state and
-    opponent of largest acquisition among ``qs_x0_candidates`` uniform states, prefmpc only).
+    ``acquisition`` is the pool score: "ud" (the paper's U x D^k) or "bald" (expected
+    information gain under a bootstrap ensemble of ``ensemble`` fits, prefmpc recipe only).
+    ``qs_x0``: how query synthesis picks its state: "farthest" (eq:greedy_dist), "uniform" (the
+    ablation) or "uncertain" (the state and opponent of largest acquisition among
+    ``qs_x0_candidates`` uniform states, prefmpc only).
     """
 
     n_controllers: int = 10
