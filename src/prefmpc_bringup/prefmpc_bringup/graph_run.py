@@ -6,6 +6,7 @@ apply the same overrides, so a run is the same graph either way; only the transp
 
 from __future__ import annotations
 
+import gc
 import importlib
 import json
 import os
@@ -164,12 +165,18 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
         )
         nodes.append(monitor)
         executor.add_node(monitor)
+        # What exists now (modules: JAX alone makes ~150k objects; the nodes) lives for the
+        # whole run: out of the collector's sight, a full collection no longer stalls the
+        # lockstep loop (~80 ms each, every few thousand ticks).
+        gc.collect()
+        gc.freeze()
         learner = next(n for n in nodes if n.get_name() == "learner")
         executor.spin_until_future_complete(learner.done)
         # Let the recorder take the learner's last status and theta before the bag closes.
         executor.spin_until_future_complete(Future(), timeout_sec=FINAL_SPIN)
         return learner.done.result()
     finally:
+        gc.unfreeze()
         for node in reversed(nodes):  # the recorder closes its bag when destroyed
             executor.remove_node(node)
             node.destroy_node()
