@@ -1,21 +1,34 @@
-"""Closed-loop lockstep ticks per second through the graph, beside the transport ceiling and the
-core's direct simulation, measured in the same run.
+"""Closed-loop lockstep ticks per second through the graph, each beside its baseline measured in
+the same round, right before it.
 
 - graph: the learner building C^0's trajectories (n episodes x 30 ticks of plant -> MPC ->
-  plant, each state and control also collected by the learner and recorded), timed from its
-  "building" status to its "waiting for labels" status; in one process (per executor kind) and
-  with one OS process per node;
-- bare rclpy ping-pong: two nodes bouncing a Float64MultiArray on one executor (the ceiling of
-  any lockstep loop in Python);
+  plant, every message recorded), timed from its "building" status to its "waiting for labels"
+  status; in one process (per executor kind) and with one OS process per node;
+- bare rclpy ping-pong (the baseline of issue #12): two default rclpy nodes
+  (`rclpy.create_node`: parameter services, type-description service, QoS-event handlers)
+  bouncing a Float64MultiArray on one executor; a lockstep tick needs two callbacks (MPC, plant),
+  as a round trip does;
+- lean ping-pong: the same with two `GraphNode`s without those services, as the one-process
+  graph's nodes are: the ceiling of any lockstep loop of two rclpy callbacks on this executor;
 - direct: the same closed loop with `simulate` (no ROS).
 
-Run: `.venv/bin/python bench/bench_graph.py` (it claims a private ROS domain for itself).
+Every figure runs in a fresh process (EventsExecutor runs have hung in a process that ran other
+executors before; a hang reads as NaN). This machine is shared, so rates move by 2x between
+minutes: a round measures each baseline right before its figure, the ratio is taken per round,
+and the table gives the median over rounds (rates: the median too). Besides the wall-clock rates
+the one-process figures give the process CPU time per tick (per round trip for the ping-pongs),
+which load moves less.
+
+Run: `.venv/bin/python bench/bench_graph.py [--rounds 3] [--pool 60]` (it claims a private ROS
+domain for itself).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -28,39 +41,50 @@ from prefmpc_bringup.isolation import isolate
 SIZES = {"iterations": 0, "n_initial": 5, "n_eval": 2, "n_controllers": 10}
 
 
-def graph_ticks(n_pool: int, *, processes: bool = False, executor: str = "single") -> float:
-    """Ticks per second of the C^0 trajectory phase of a learner run through the graph."""
+def graph_ticks(
+    n_pool: int, *, processes: bool = False, executor: str = "single"
+) -> dict[str, float]:
+    """Ticks per second (and CPU us per tick of this process) of the C^0 trajectory phase of a
+    learner run through the graph."""
     from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
 
-    marks: dict[str, float] = {}
+    marks: dict[str, tuple[float, float]] = {}
 
     def on_status(msg) -> None:
-        marks.setdefault(msg.message, time.perf_counter())
+        marks.setdefault(msg.message, (time.perf_counter(), time.process_time()))
 
     out = Path(tempfile.mkdtemp(prefix="prefmpc-bench-graph-"))
     settings = RunSettings(out=out, overrides={"learner": {**SIZES, "n_pool": n_pool}})
     settings.executor = executor
     summary = (run_in_processes if processes else run_in_process)(settings, on_status)
-    elapsed = marks["waiting for labels"] - marks["building C^0 trajectories"]
+    (wall0, cpu0), (wall1, cpu1) = marks["building C^0 trajectories"], marks["waiting for labels"]
     episodes = SIZES["n_initial"] + n_pool  # D^0 and pool pairs: two trajectories each
     ticks = 2 * episodes * summary["config"]["n_steps"]
-    return ticks / elapsed
+    cpu = math.nan if processes else 1e6 * (cpu1 - cpu0) / ticks
+    return {"rate": ticks / (wall1 - wall0), "cpu_us": cpu}
 
 
-def pingpong_rate(seconds: float, executor: str = "single") -> float:
-    """Round trips per second between two nodes in one process (bare rclpy)."""
+def pingpong_rate(seconds: float, executor: str = "single", lean: bool = False) -> dict[str, float]:
+    """Round trips per second (and CPU us per round trip) between two nodes in one process."""
     import rclpy
     from rclpy.context import Context
+    from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray
 
     from prefmpc_bringup.graph_run import make_executor
     from prefmpc_plant.graph import STREAM_QOS
+    from prefmpc_plant.graph_node import GraphNode
 
     context = Context()
     rclpy.init(context=context)
     ex = make_executor(executor, context)
-    ping = rclpy.create_node("ping", context=context)
-    pong = rclpy.create_node("pong", context=context)
+    if lean:
+        kw = {"start_parameter_services": False}
+        kw["parameter_overrides"] = [Parameter("start_type_description_service", value=False)]
+        ping, pong = (GraphNode(name, context=context, **kw) for name in ("ping", "pong"))
+    else:
+        ping = rclpy.create_node("ping", context=context)
+        pong = rclpy.create_node("pong", context=context)
     try:
         for node in (ping, pong):
             ex.add_node(node)
@@ -81,11 +105,12 @@ def pingpong_rate(seconds: float, executor: str = "single") -> float:
         ping.create_subscription(Float64MultiArray, "/bench/pong", on_pong, STREAM_QOS)
         while to_pong.get_subscription_count() == 0 or to_ping.get_subscription_count() == 0:
             ex.spin_once(timeout_sec=0.05)
-        start = time.perf_counter()
+        start, cpu0 = time.perf_counter(), time.process_time()
         deadline[0] = start + seconds
         to_pong.publish(Float64MultiArray(data=[0.0] * 6))
         ex.spin_until_future_complete(done)
-        return count[0] / (time.perf_counter() - start)
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu0
+        return {"rate": count[0] / wall, "cpu_us": 1e6 * cpu / count[0]}
     finally:
         for node in (ping, pong):
             ex.remove_node(node)
@@ -113,55 +138,87 @@ def direct_rate(n_episodes: int) -> float:
     return n_episodes * 30 / (time.perf_counter() - start)
 
 
-def in_subprocess(call: str, timeout: float) -> float:
+def in_subprocess(call: str, timeout: float) -> dict[str, float]:
     """`call` (an expression of this module) in a fresh Python process; NaN if it hangs."""
     code = f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import bench_graph; "
-    code += f"print(bench_graph.{call})"
+    code += f"import json; print(json.dumps(bench_graph.{call}))"
     try:
         out = subprocess.run(
             [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout
         )
-    except subprocess.TimeoutExpired:
-        return math.nan
-    return float(out.stdout.strip().splitlines()[-1])
+        return json.loads(out.stdout.strip().splitlines()[-1])
+    except (subprocess.TimeoutExpired, IndexError, ValueError):
+        return {"rate": math.nan, "cpu_us": math.nan}
 
 
-def run(n_pool: int = 60, seconds: float = 3.0) -> dict[str, Any]:
-    """Every figure of this benchmark, measured now, each in a fresh process (EventsExecutor
-    runs have hung in a process that ran other executors before; a hang reads as NaN)."""
-    timeout = 120.0
-    return {
-        "pingpong_single": in_subprocess(f"pingpong_rate({seconds}, 'single')", timeout),
-        "pingpong_events": in_subprocess(f"pingpong_rate({seconds}, 'events')", timeout),
-        "direct": direct_rate(200),
-        "graph_single": in_subprocess(f"graph_ticks({n_pool}, executor='single')", timeout),
-        "graph_events": in_subprocess(f"graph_ticks({n_pool}, executor='events')", timeout),
-        "graph_processes": in_subprocess(f"graph_ticks({n_pool}, processes=True)", timeout),
-    }
-
-
-# figure -> (its baseline, target ticks/s or None)
+# figure -> (its baseline, target ticks/s or None), in the order of a round
 ROWS = {
     "graph_single": ("pingpong_single", 1000.0),
     "graph_events": ("pingpong_events", 1000.0),
     "graph_processes": ("pingpong_single", None),
-    "direct": (None, None),
 }
+CALLS = {
+    "pingpong_single": "pingpong_rate({seconds}, 'single')",
+    "pingpong_lean": "pingpong_rate({seconds}, 'single', lean=True)",
+    "graph_single": "graph_ticks({n_pool}, executor='single')",
+    "pingpong_events": "pingpong_rate({seconds}, 'events')",
+    "graph_events": "graph_ticks({n_pool}, executor='events')",
+    "graph_processes": "graph_ticks({n_pool}, processes=True)",
+}
+
+
+def _median(values: list[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return statistics.median(finite) if finite else math.nan
+
+
+def run(n_pool: int = 60, seconds: float = 2.0, rounds: int = 3) -> dict[str, Any]:
+    """Every figure of this benchmark, `rounds` times in the order of CALLS (each baseline right
+    before its figure); medians of the rates, CPU times and per-round ratios."""
+    timeout = 120.0
+    per_round = [
+        {
+            name: in_subprocess(call.format(seconds=seconds, n_pool=n_pool), timeout)
+            for name, call in CALLS.items()
+        }
+        for _ in range(rounds)
+    ]
+    out: dict[str, Any] = {"rounds": rounds, "n_pool": n_pool, "per_round": per_round}
+    for name in CALLS:
+        out[name] = _median([r[name]["rate"] for r in per_round])
+        out[f"{name}_cpu_us"] = _median([r[name]["cpu_us"] for r in per_round])
+    for name, (base, _) in ROWS.items():
+        out[f"{name}_ratio"] = _median([r[name]["rate"] / r[base]["rate"] for r in per_round])
+    out["graph_single_ratio_lean"] = _median(
+        [r["graph_single"]["rate"] / r["pingpong_lean"]["rate"] for r in per_round]
+    )
+    out["graph_single_cpu_ratio"] = out["pingpong_single_cpu_us"] / out["graph_single_cpu_us"]
+    out["direct"] = direct_rate(200)
+    return out
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pool", type=int, default=60, help="pool pairs to simulate")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of every figure")
     args = parser.parse_args()
     print(f"ROS domain {isolate()} (private, localhost)")
-    f = run(args.pool)
-    print(f"{'figure':16s} {'ticks/s':>9s}  {'baseline':26s} {'ratio':>6s}  target")
-    for name, (base, target) in ROWS.items():
-        ratio = f"{f[name] / f[base]:6.2f}" if base else "     -"
-        baseline = f"{base} {f[base]:,.0f}/s" if base else "-"
+    f = run(args.pool, rounds=args.rounds)
+    print(f"medians over {f['rounds']} rounds; ratio = per-round rate / its baseline's rate")
+    print(f"{'figure':16s} {'per s':>7s} {'CPU us':>7s}  {'baseline':16s} {'ratio':>6s}  target")
+    for name in CALLS:
+        base, target = ROWS.get(name, (None, None))
+        ratio = f"{f[f'{name}_ratio']:6.2f}" if base else "     -"
         met = "-" if target is None else f">= {target:,.0f}: {'yes' if f[name] >= target else 'NO'}"
-        print(f"{name:16s} {f[name]:9,.0f}  {baseline:26s} {ratio}  {met}")
-    print(f"graph_single / direct simulation: {f['graph_single'] / f['direct']:.3f}")
+        print(
+            f"{name:16s} {f[name]:7,.0f} {f[f'{name}_cpu_us']:7.0f}  {base or '-':16s} {ratio}"
+            f"  {met}"
+        )
+    print(f"direct (no ROS)  {f['direct']:7,.0f} steps/s")
+    print(
+        f"graph_single / pingpong_lean: {f['graph_single_ratio_lean']:.2f}; CPU per round trip /"
+        f" CPU per tick (pingpong_single / graph_single): {f['graph_single_cpu_ratio']:.2f}"
+    )
     return 0
 
 

@@ -4,12 +4,18 @@ Closed loops of the default plant (oscillating masses) from random initial state
 few random diagonal thetas; every episode starts with ``MPC.reset()``. Each episode is run by the
 condensed and by the sparse MPC back to back, so both see the same machine load.
 
-Targets (condensed): median solve <= 60 us, no solve over 2 ms, >= 15,000 closed-loop steps/s.
+Also: the same per-solve figures under the learner's C^0 thetas (what the graph's MPC node
+solves while the learner builds C^0's trajectories, `bench_graph.py`), and the physical limit of
+an ADMM iteration: its flops against this machine's one-thread dense flop rate (numpy matmul).
+
+Targets (condensed, issue #12): median solve <= 30 us, p99 <= 200 us, no solve over 2 ms;
+>= 15,000 closed-loop steps/s.
 """
 
 from __future__ import annotations
 
 import gc
+import math
 import sys
 import time
 from pathlib import Path
@@ -28,6 +34,13 @@ from prefmpc_plant import LinearPlant, plant_by_name  # noqa: E402
 
 FORMULATIONS = ("condensed", "sparse")
 STEPS = 60  # closed-loop steps per episode (12 s at Ts = 0.2 s)
+C0_STEPS = 30  # the learner's episodes
+
+
+def c0_theta(rng: np.random.Generator, nx: int, nu: int) -> Theta:
+    """The learner's C^0 distribution: every diagonal entry of Q, R, P 10^U(-2, 2)."""
+    q, r, p = (10.0 ** rng.uniform(-2.0, 2.0, size=n) for n in (nx, nu, nx))
+    return Theta.diagonal(q, r, p)
 
 
 def random_diagonal_theta(rng: np.random.Generator, nx: int, nu: int) -> Theta:
@@ -45,6 +58,15 @@ def _episodes(plant: LinearPlant, n_solves: int, n_theta: int, seed: int, x0_sca
     n_episodes = max(n_theta, -(-n_solves // STEPS))
     x0s = plant.sample_x0(rng, n_episodes) * x0_scale
     return thetas, x0s
+
+
+def _percentiles(us: np.ndarray) -> dict[str, float]:
+    return {
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "max_us": float(us.max()),
+        "mean_us": float(us.mean()),
+    }
 
 
 def _summary(wall: np.ndarray) -> dict[str, float]:
@@ -128,6 +150,7 @@ def bench_solve(
             raise RuntimeError(f"{f}: iteration counts differ between passes; not deterministic")
         out[f] = {
             **_summary(wall.min(axis=0)),
+            "around_osqp_median_us": float(1e6 * np.median(wall.min(axis=0) - osqp_t)),
             "max_single_us": float(1e6 * wall.max()),
             "osqp_median_us": float(1e6 * np.median(osqp_t)),
             "osqp_p99_us": float(1e6 * np.percentile(osqp_t, 99)),
@@ -140,6 +163,128 @@ def bench_solve(
     out["condensed_plan_saturated_fraction"] = float(saturated[0].mean())
     out["x0_scale"] = x0_scale
     return out
+
+
+def bench_c0(n_episodes: int = 100, *, seed: int = 2, repeats: int = 3) -> dict[str, Any]:
+    """Per-solve wall time of the condensed MPC on the graph's workload: C^0 thetas (10 of them,
+    one per episode in turn, ``set_theta`` between episodes, not timed), episodes of C0_STEPS
+    ticks from x0 in X0; the minimum over ``repeats`` identical passes per solve."""
+    plant = plant_by_name()
+    rng = np.random.default_rng(seed)
+    thetas = [c0_theta(rng, plant.nx, plant.nu) for _ in range(10)]
+    x0s = plant.sample_x0(rng, n_episodes)
+    size = n_episodes * C0_STEPS
+    walls, iters = [], None
+    clock = time.perf_counter
+    for _ in range(repeats):
+        mpc = MPC(plant, thetas[0])
+        wall, its = np.empty(size), np.empty(size, np.int64)
+        gc.disable()
+        try:
+            for e, x0 in enumerate(x0s):
+                mpc.set_theta(thetas[e % len(thetas)])
+                x = x0
+                for k in range(e * C0_STEPS, (e + 1) * C0_STEPS):
+                    t0 = clock()
+                    sol = mpc.solve(x)
+                    wall[k] = clock() - t0
+                    its[k] = sol.iterations
+                    x = plant.step(x, sol.u)
+        finally:
+            gc.enable()
+        if iters is not None and not np.array_equal(its, iters):
+            raise RuntimeError("C^0: iteration counts differ between passes; not deterministic")
+        walls.append(wall)
+        iters = its
+    us = 1e6 * np.min(walls, axis=0)
+    return {
+        **_percentiles(us),
+        "solves": size,
+        "repeats": repeats,
+        "iterations_mean": float(iters.mean()),
+        "iterations_median": float(np.median(iters)),
+    }
+
+
+def machine_gflops(size: int = 1000) -> float:
+    """One thread's dense flop rate: the best of five size x size matmuls (numpy's BLAS)."""
+    from threadpoolctl import threadpool_limits
+
+    a, b = np.ones((size, size)), np.ones((size, size))
+    with threadpool_limits(1):
+        a @ b
+        best = min(_timed(lambda: a @ b) for _ in range(5))
+    return 2.0 * size**3 / best / 1e9
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def admm_flops(mpc: MPC) -> dict[str, float]:
+    """Flops of one OSQP ADMM iteration and of one termination check for the condensed QP.
+
+    KKT [P + sigma I, A'; A, -I/rho] with A = [I; G_x]: eliminating the diagonal block first,
+    the factor has the dense lower triangle of the n x n block plus nnz(A) entries; a solve is a
+    forward and a backward substitution (2 flops per entry each). An iteration adds about ten
+    vector operations over n + m; a check needs P x (upper triangle, each entry used twice),
+    A x, A'y and the norms."""
+    n, m = mpc.n_variables, mpc.n_constraints
+    nnz_a = mpc._A_csc.nnz
+    nnz_l = n * (n - 1) // 2 + nnz_a
+    nnz_p = n * (n + 1) // 2
+    iteration = 4 * nnz_l + 2 * (n + m) + 20 * (n + m)
+    check = 4 * nnz_p + 4 * nnz_a + 10 * (n + m)
+    return {"iteration_flops": float(iteration), "check_flops": float(check)}
+
+
+def bench_admm_limit(repeats: int = 2000) -> dict[str, Any]:
+    """Measured OSQP time per ADMM iteration and per termination check (solves from zeros that
+    cannot meet eps = 1e-15 in 24 iterations, with and without checks; the difference of 24
+    and 4 iterations divided by 20) against the flops of each at this machine's dense flop
+    rate; and a warm tick's one-iteration solve (the usual tick: one iteration, one check)."""
+    plant = plant_by_name()
+    mpc = MPC(plant, random_diagonal_theta(np.random.default_rng(0), plant.nx, plant.nu))
+    x = 10.0 * plant.x0_max  # saturating: from zeros ADMM needs many iterations
+    for _ in range(3):
+        sol = mpc.solve(x)
+        x = plant.step(x, sol.u)
+    core = mpc.solver._solver
+    settings = mpc.solver.settings
+    zeros = (np.zeros(mpc.n_variables), np.zeros(mpc.n_constraints))
+    ws = (mpc._ws_x.copy(), mpc._ws_y.copy())
+
+    def per_solve(max_iter: int, check: int, start=zeros, eps: float = 1e-15) -> float:
+        settings.max_iter, settings.check_termination = max_iter, check
+        settings.eps_abs = settings.eps_rel = eps
+        core.update_settings(settings)  # (rho adapts only at iteration 25: never here)
+        best = math.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(repeats // 5):
+                core.warm_start(*start)
+                core.solve()
+            if max_iter > 1 and core.info.iter != max_iter:
+                raise RuntimeError(f"OSQP stopped at {core.info.iter} < {max_iter} iterations")
+            best = min(best, (time.perf_counter() - t0) / (repeats // 5))
+        return best
+
+    iteration = (per_solve(24, 0) - per_solve(4, 0)) / 20
+    with_check = (per_solve(24, 1) - per_solve(4, 1)) / 20
+    one = per_solve(1, 1, ws, 1e-7)
+    flops = admm_flops(mpc)
+    gflops = machine_gflops()
+    return {
+        "iteration_us": 1e6 * iteration,
+        "check_us": 1e6 * (with_check - iteration),
+        "one_iteration_solve_us": 1e6 * one,
+        **flops,
+        "machine_gflops": gflops,
+        "iteration_limit_us": flops["iteration_flops"] / gflops / 1e3,
+        "check_limit_us": flops["check_flops"] / gflops / 1e3,
+    }
 
 
 def bench_closed_loop(
@@ -182,7 +327,8 @@ def _print_solve(title: str, r: dict[str, Any]) -> None:
         print(
             f"  {f:9s} median {s['median_us']:7.1f} us  p99 {s['p99_us']:7.1f}"
             f"  max {s['max_us']:8.1f} (single pass {s['max_single_us']:.0f})"
-            f"  mean {s['mean_us']:6.1f} | OSQP median {s['osqp_median_us']:6.1f} p99"
+            f"  mean {s['mean_us']:6.1f} | around OSQP {s['around_osqp_median_us']:5.1f}"
+            f" | OSQP median {s['osqp_median_us']:6.1f} p99"
             f" {s['osqp_p99_us']:7.1f} max {s['osqp_max_us']:7.1f}"
             f" | iters median {s['iterations_median']:.0f}"
             f" mean {s['iterations_mean']:.1f} max {s['iterations_max']}"
@@ -193,6 +339,20 @@ def _print_solve(title: str, r: dict[str, Any]) -> None:
 def main() -> None:
     _print_solve("bench_solve", bench_solve())
     _print_solve("bench_solve (saturating: x0 in 10 * X0)", bench_solve(3000, x0_scale=10.0))
+    c0 = bench_c0()
+    print(
+        f"bench_c0 (the graph's workload: C^0 thetas, {c0['solves']} solves, min of"
+        f" {c0['repeats']} passes) median {c0['median_us']:.1f} us  p99 {c0['p99_us']:.1f}"
+        f"  max {c0['max_us']:.1f}  mean {c0['mean_us']:.1f} | iters median"
+        f" {c0['iterations_median']:.0f} mean {c0['iterations_mean']:.1f}"
+    )
+    a = bench_admm_limit()
+    print(
+        f"ADMM iteration {a['iteration_us']:.2f} us ({a['iteration_flops'] / 1e3:.1f} kflop,"
+        f" {a['iteration_limit_us']:.2f} us at {a['machine_gflops']:.0f} GFlop/s), termination"
+        f" check {a['check_us']:.2f} us ({a['check_flops'] / 1e3:.1f} kflop,"
+        f" {a['check_limit_us']:.2f} us); a 1-iteration solve {a['one_iteration_solve_us']:.1f} us"
+    )
     r = bench_closed_loop()
     print(f"bench_closed_loop ({r['steps']} steps)")
     for f in FORMULATIONS:

@@ -44,11 +44,25 @@ SECTIONS = ("mpc", "loop", "batch", "train", "iteration", "seed", "seeds", "grap
 def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
     r = bench_mpc.bench_solve(3000 if quick else 6000)
     raw["mpc_solve"] = r
+    c0 = bench_mpc.bench_c0(50 if quick else 100)
+    raw["mpc_c0"] = c0
+    a = bench_mpc.bench_admm_limit()
+    raw["admm_limit"] = a
     c, s = r["condensed"], r["sparse"]
     base = "sparse OSQP"
+    peak = f"its flops at {a['machine_gflops']:.0f} GFlop/s (1-thread matmul)"
     return [
-        Figure("MPC solve median", c["median_us"], "us", s["median_us"], base, target=("<=", 60)),
-        Figure("MPC solve p99", c["p99_us"], "us", s["p99_us"], base),
+        Figure(
+            "MPC solve median",
+            c["median_us"],
+            "us",
+            s["median_us"],
+            base,
+            target=("<=", 30),
+            note=f"OSQP with the active-set step {c['osqp_median_us']:.1f} us (solve_time), the "
+            f"rest of MPC.solve {c['around_osqp_median_us']:.1f} us (medians per solve)",
+        ),
+        Figure("MPC solve p99", c["p99_us"], "us", s["p99_us"], base, target=("<=", 200)),
         Figure(
             "MPC solve max",
             c["max_us"],
@@ -67,6 +81,39 @@ def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
             s["iterations_mean"],
             base,
             note="condensed: OSQP every tick, its iterate polished by the exact active-set step",
+        ),
+        Figure(
+            "MPC solve median, C^0 thetas",
+            c0["median_us"],
+            "us",
+            note=f"the graph's workload (bench_graph): mean {c0['mean_us']:.1f} us, p99 "
+            f"{c0['p99_us']:.0f} us, {c0['iterations_mean']:.1f} ADMM iterations per tick",
+        ),
+        Figure(
+            "OSQP: one ADMM iteration",
+            a["iteration_us"],
+            "us",
+            a["iteration_limit_us"],
+            peak,
+            note=f"{a['iteration_flops'] / 1e3:.1f} kflop (KKT solve with the dense factor, "
+            "vector updates); ratio = the fraction of the flop limit reached",
+        ),
+        Figure(
+            "OSQP: one termination check",
+            a["check_us"],
+            "us",
+            a["check_limit_us"],
+            peak,
+            note=f"{a['check_flops'] / 1e3:.1f} kflop (P x, A x, A'y, norms)",
+        ),
+        Figure(
+            "OSQP: a warm tick's 1-iteration solve",
+            a["one_iteration_solve_us"],
+            "us",
+            a["iteration_limit_us"] + 2 * a["check_limit_us"],
+            peak,
+            note="an iteration, its check and the objective at the end; the rest is OSQP's "
+            "fixed cost per call (scaling, residuals, solution copy, signal handler)",
         ),
     ]
 
@@ -204,7 +251,8 @@ def section_graph(raw: dict[str, Any], quick: bool) -> list[Figure]:
     from prefmpc_bringup.isolation import isolate
 
     isolate()
-    r = bench_graph.run(60)  # a shorter run weighs the fixed start-up costs more; no --quick
+    # 60 pool pairs also with --quick (a shorter run weighs the fixed start-up costs more)
+    r = bench_graph.run(60, rounds=1 if quick else 3)
     raw["graph"] = r
     rows = [  # figure, its key, the executor of its ping-pong baseline, target
         ("graph ticks/s, one process", "graph_single", "single", (">=", 1000.0)),
@@ -212,10 +260,34 @@ def section_graph(raw: dict[str, Any], quick: bool) -> list[Figure]:
         ("graph ticks/s, --processes", "graph_processes", "single", None),
     ]
     baseline = "bare rclpy ping-pong, {} executor"
+    rounds = f"median of {r['rounds']} rounds"
     out = [
-        Figure(name, r[key], "/s", r[f"pingpong_{ex}"], baseline.format(ex), True, target)
+        Figure(
+            name,
+            r[key],
+            "/s",
+            r[f"pingpong_{ex}"],
+            baseline.format(ex),
+            True,
+            target,
+            note=f"{rounds}; per-round ratio {r[f'{key}_ratio']:.2f}",
+        )
         for name, key, ex, target in rows
     ]
+    out.append(
+        Figure(
+            "graph / ping-pong, one process",
+            r["graph_single_ratio"],
+            "x",
+            target=(">=", 0.5),
+            higher_is_better=True,
+            note=f"per-round rate ratio, {rounds}; by CPU time per tick "
+            f"{r['graph_single_cpu_ratio']:.2f} ({r['graph_single_cpu_us']:.0f} us per tick, "
+            f"{r['pingpong_single_cpu_us']:.0f} us per round trip); against the lean ping-pong "
+            f"(GraphNodes, no services: {r['pingpong_lean']:,.0f}/s) "
+            f"{r['graph_single_ratio_lean']:.2f}",
+        )
+    )
     out.append(Figure("direct simulation steps/s", r["direct"], "/s", higher_is_better=True))
     return out
 

@@ -62,6 +62,8 @@ def _num(v: float | None, unit: str) -> str:
         return f"{v:.3f} s"
     if abs(v) >= 1000:
         return f"{v:,.0f} {unit}"
+    if unit == "x":  # a ratio
+        return f"{v:.2f}x"
     return f"{v:.1f} {unit}"
 
 
