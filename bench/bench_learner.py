@@ -114,6 +114,41 @@ def bench_training() -> dict[str, float]:
     return out
 
 
+def bench_certified_fit() -> dict[str, float]:
+    """prefmpc's fitting work of one iteration at 40 and 300 labels: the 42 certified fits of
+    the CV batch (5 folds + all labels, 7 rho) in one vmapped `diagonal_fit.fit_many` call,
+    against the same 42 problems solved one by one by CVXPY + Clarabel (the baseline)."""
+    import cvxpy as cp
+
+    from prefmpc_learner.diagonal_fit import diagonal_columns, fit_many
+    from prefmpc_learner.recipes import cv_folds
+
+    out: dict[str, float] = {}
+    rhos = np.array(ALConfig().rho_grid)
+    for n in (40, 300):
+        fT, fS, y = _dataset(n)
+        folds = cv_folds(n, 5)
+        masks = np.array([*(folds != f for f in range(5)), np.ones(n, bool)], dtype=float)
+        W, R = np.repeat(masks, rhos.size, axis=0), np.tile(rhos, masks.shape[0])
+        fit_many(fT, fS, y, W, R, nu=2)  # compile
+        fits = []
+        out[f"certified_{n}_jax"] = _median_time(
+            lambda: fits.append(fit_many(fT, fS, y, W, R, nu=2))  # noqa: B023
+        )
+        out[f"certified_{n}_worst_rel_gap"] = max(f.rel_gap for f in fits[-1])
+        G = (fS - fT)[:, diagonal_columns(6, 2)]
+
+        def clarabel(G=G, y=y, W=W, R=R):
+            for s, r in zip(W, R, strict=True):
+                d = cp.Variable(G.shape[1], nonneg=True)
+                z = G @ d
+                loss = cp.sum(cp.multiply(s, cp.logistic(z) - cp.multiply(y, z))) / s.sum()
+                cp.Problem(cp.Minimize(loss + r * cp.sum_squares(d))).solve(solver=cp.CLARABEL)
+
+        out[f"certified_{n}_clarabel"] = _median_time(clarabel, repeats=1)
+    return out
+
+
 ITERATION_RUNS = (
     ("paper", "random", {}),
     ("paper", "pool", {}),

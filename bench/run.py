@@ -11,12 +11,14 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   (`bench_batch.bench_batch`).
 * ``train``: one training at 40 and 300 labels, jitted vs the numpy baseline
   (`bench_learner.bench_training`).
-* ``iteration``: one AL iteration per strategy (`bench_learner.bench_iteration`).
-* ``seed``: one whole seed: `prefmpc_learner.experiment.run_seed` (every run, best C^0, test
-  evaluation); and `run_direct(ALConfig(seed=s))` with the default MPC vs the plain sparse MPC
-  (the baseline; skipped with ``--quick``).
-* ``seeds``: 10 seeds on 2 processes (`run_experiment`, spawn) vs the same seeds sequentially,
-  estimated as the sum of the per-seed wall times the workers measured.
+* ``iteration``: one AL iteration (label in to next query ready) per recipe and strategy
+  (`bench_learner.bench_iteration`).
+* ``seed``: one whole seed: `prefmpc_learner.experiment_seed.run_seed` (both recipes, every
+  run, best C^0, test evaluation); and `run_direct(ALConfig(seed=s))` with the batched
+  simulator vs the per-step MPC (the baseline; skipped with ``--quick``).
+* ``seeds``: the default 20-seed experiment on 2 processes (`run_experiment`, spawn; 4 seeds
+  with ``--quick``) vs the same seeds sequentially, estimated as the sum of the per-seed wall
+  times the workers measured; and its peak memory.
 * ``graph``: closed-loop lockstep ticks/s through the ROS 2 graph, in one process (default and
   events executor) and one process per node, beside a bare rclpy ping-pong and the direct
   simulation (`bench_graph.run`, each figure in a fresh process, in a private ROS domain).
@@ -146,8 +148,20 @@ def section_train(raw: dict[str, Any], quick: bool) -> list[Figure]:
     import bench_learner
 
     r = bench_learner.bench_training()
-    raw["training"] = r
-    return [
+    c = bench_learner.bench_certified_fit()
+    raw["training"] = {**r, **c}
+    certified = [
+        Figure(
+            f"prefmpc fits of one iteration (42, CV batch), {n} labels",
+            c[f"certified_{n}_jax"],
+            "s",
+            c[f"certified_{n}_clarabel"],
+            "the same 42 by CVXPY + Clarabel",
+            note=f"worst relative gap {c[f'certified_{n}_worst_rel_gap']:.1e}",
+        )
+        for n in (40, 300)
+    ]
+    return certified + [
         Figure(
             f"training, {n} labels",
             r[f"train_{n}_jit"],
@@ -172,76 +186,73 @@ def section_iteration(raw: dict[str, Any], quick: bool) -> list[Figure]:
     ]
 
 
-def _seed_config(seeds: tuple[int, ...]):
-    from prefmpc_learner.experiment import ExperimentConfig
-
-    return ExperimentConfig(seeds=seeds)
-
-
 def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
-    import numpy as np
-
-    from prefmpc_learner.al_loop import ALConfig, run_direct
-    from prefmpc_mpc import MPC, Theta
+    from prefmpc_learner.direct import BatchSimulator, run_direct
+    from prefmpc_learner.experiment_config import ExperimentConfig
+    from prefmpc_learner.experiment_seed import run_seed
+    from prefmpc_learner.problem import ALConfig
     from prefmpc_plant.model import oscillating_masses
 
-    out = []
     seed = 0
-    try:
-        from prefmpc_learner.experiment import run_seed
-    except ImportError:
-        run_seed = None
-    if run_seed is not None:
-        doc, t = timed(lambda: run_seed(_seed_config((seed,)), seed))
-        raw["run_seed"] = {"wall_s": t, "timing": doc["timing"]}
-        out.append(
-            Figure(
-                "one seed, run_seed",
-                t,
-                "s",
-                target=("<=", 15.0),
-                note="every run + best C^0 + test evaluation (no like-for-like baseline: see "
-                "the run_direct row)",
-            )
+    doc, t = timed(lambda: run_seed(ExperimentConfig(seeds=(seed,)), seed))
+    raw["run_seed"] = {"wall_s": t, "timing": doc["timing"]}
+    out = [
+        Figure(
+            "one seed, run_seed (both recipes)",
+            t,
+            "s",
+            target=("<=", 12.0),
+            note="8 runs + best C^0 + test states and curves, batched simulator",
         )
+    ]
     plant = oscillating_masses()
-    _, t_cond = timed(lambda: run_direct(ALConfig(seed=seed), plant))
-    t_sparse = None
+    cfg = ALConfig(seed=seed)
+    _, t_batch = timed(lambda: run_direct(cfg, plant, simulator=BatchSimulator(plant, 30)))
+    t_step = None
     if not quick:
-        theta = Theta.diagonal(np.ones(plant.nx), np.ones(plant.nu))  # set_theta per task
-        sparse = MPC(plant, theta, horizon=ALConfig().horizon, formulation="sparse")
-        _, t_sparse = timed(lambda: run_direct(ALConfig(seed=seed), plant, controller=sparse))
-    raw["run_direct"] = {"condensed_s": t_cond, "sparse_s": t_sparse}
+        _, t_step = timed(lambda: run_direct(cfg, plant))
+    raw["run_direct"] = {"batch_s": t_batch, "per_step_s": t_step}
     out.append(
         Figure(
-            "one seed, run_direct",
-            t_cond,
+            "one seed, run_direct (paper recipe)",
+            t_batch,
             "s",
-            t_sparse,
-            "same, sparse MPC" if t_sparse is not None else "skipped (--quick)",
-            target=None if run_seed is not None else ("<=", 15.0),
+            t_step,
+            "same, per-step MPC" if t_step is not None else "skipped (--quick)",
         )
     )
     return out
 
 
 def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
-    from prefmpc_learner.experiment import run_experiment
+    import resource
 
-    seeds = tuple(range(10))
-    doc, t = timed(lambda: run_experiment(_seed_config(seeds), jobs=2, progress=False))
+    from prefmpc_learner.experiment import run_experiment
+    from prefmpc_learner.experiment_config import ExperimentConfig
+
+    seeds = tuple(range(4 if quick else 20))
+    doc, t = timed(lambda: run_experiment(ExperimentConfig(seeds=seeds), jobs=2, progress=False))
     per_seed = [v["total"] for v in doc["timing"]["per_seed_s"].values()]
-    raw["seeds"] = {"wall_s": t, "per_seed_s": per_seed, "jobs": 2}
+    worker_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    self_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    raw["seeds"] = {"wall_s": t, "per_seed_s": per_seed, "jobs": 2, "worker_peak_mib": worker_mib}
     return [
         Figure(
-            "10 seeds, 2 processes",
+            f"{len(seeds)} seeds (both recipes), 2 processes",
             t,
             "s",
             sum(per_seed),
             "sequential est. (sum of per-seed times)",
-            target=("<=", 120.0),
+            target=("<=", 240.0) if not quick else None,
             note=f"mean per-seed time in the workers {sum(per_seed) / len(per_seed):.2f} s",
-        )
+        ),
+        Figure(
+            "peak memory, experiment",
+            self_mib + 2 * worker_mib,
+            "MiB",
+            target=("<=", 2048.0),
+            note=f"this process {self_mib:.0f} MiB + 2 x the largest worker {worker_mib:.0f} MiB",
+        ),
     ]
 
 
