@@ -114,7 +114,10 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
     restarts them and the run finishes with the undisturbed run's final theta."""
     import random
 
+    from rosbags.highlevel import AnyReader
+
     from prefmpc_analysis.recording import read as read_recording
+    from prefmpc_bringup.typestore import prefmpc_typestore
 
     calm = tmp_path / "calm"
     assert main(["run", "--out", str(calm), "--no-record", *SIZES]) == 0
@@ -141,7 +144,7 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
         time.sleep(0.7)  # let the supervisor see this one before the next
     assert run.wait(timeout=300) == 0, log.read_text()[-3000:]
     text = log.read_text()
-    assert text.count("[supervisor]") == len(SCHEDULE)
+    assert text.count("exited (code -9); restart") == len(SCHEDULE)
 
     whole = json.loads((calm / "summary.json").read_text())
     final = json.loads((out / "summary.json").read_text())
@@ -151,13 +154,21 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
     calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
     got = [json.loads(line) for line in labels.read_text().splitlines()]
     assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
-    # the recordings before and after the recorder's restart both read, and report
-    first, second = read_recording(out / "bag"), read_recording(out / "bag.restart1")
-    assert first.messages
-    assert second.messages
+    # the recordings before and after the recorder's restart are one complete OUT/bag now,
+    # for prefmpc (every label in it) and rosbags; the parts are kept, the first one cut
+    assert "recordings merged into" in text
+    parts = out / "bag.parts"
+    first, second = read_recording(parts / "bag"), read_recording(parts / "bag.restart1")
     assert first.truncated
-    for bag in ("bag", "bag.restart1"):
-        assert main(["report", str(out / bag), "--no-figures", "--out", str(tmp_path / bag)]) == 0
+    assert not second.truncated
+    merged = read_recording(out / "bag")
+    assert not merged.truncated
+    assert len(merged.messages) == len(first.messages) + len(second.messages)
+    with AnyReader([out / "bag"], default_typestore=prefmpc_typestore()) as reader:
+        assert reader.message_count == len(merged.messages)
+    report = tmp_path / "report"
+    assert main(["report", str(out / "bag"), "--no-figures", "--out", str(report)]) == 0
+    assert json.loads((report / "report.json").read_text())["counts"]["labels"] == len(got)
     for node in set(killed):
         TALLY[f"SIGKILL {node} (supervised)"].update(
             {"injected": killed.count(node), "runs completed": 1, "labels lost": 0,

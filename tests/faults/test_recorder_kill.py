@@ -11,9 +11,12 @@ import time
 from pathlib import Path
 
 import rclpy
+from rosbags.highlevel import AnyReader
 
 from fault_helpers import TALLY, wait_for
 from prefmpc_analysis.recording import read
+from prefmpc_bringup.cli import main
+from prefmpc_bringup.typestore import prefmpc_typestore
 from prefmpc_msgs.msg import PlantState
 from prefmpc_plant import graph
 
@@ -59,6 +62,12 @@ def test_a_killed_recorder_loses_at_most_its_flush_period(ros_context, executor,
     assert not missing, f"{len(missing)} of {len(due)} states older than the flush period lost"
     lost = len(sent) - len(steps)
     assert lost <= (FLUSH + SLACK) * RATE + 0.5 * RATE
+    # `prefmpc repair` makes it a complete rosbag2 folder that rosbags reads
+    repaired = tmp_path / "repaired"
+    assert main(["repair", str(bag), "--out", str(repaired)]) == 0
+    with AnyReader([repaired], default_typestore=prefmpc_typestore()) as reader:
+        assert reader.message_count == len(recording.messages)
+        assert {c.topic for c in reader.connections} == set(recording.topics)
     TALLY["SIGKILL recorder mid-write"].update(
         {"injected": 1, "states sent": len(sent), "states lost": lost,
          "lost older than flush_period": len(missing)}

@@ -18,6 +18,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "prefmpc_analysis.replay_cli",
         "re-publish a recording with /clock, like ros2 bag play",
     ),
+    "repair": (
+        "prefmpc_bringup.bag_repair",
+        "one complete recording (for rosbags too) from bags that a killed recorder left",
+    ),
     "experiment": (
         "prefmpc_learner.experiment_cli",
         "the paper's comparison over many seeds, straight on the core (no graph)",

@@ -217,7 +217,8 @@ def restart(
     """Start the node `name` that exited again (RuntimeError once it used its restarts). What
     it needs it gets back: the MPC the latched theta, the learner its durable labels (resume);
     the episode the plant lost and a label request lost by a labeller, the learner asks again.
-    A restarted recorder writes a bag folder of its own, OUT/bag.restart<N>."""
+    A restarted recorder writes a bag folder of its own, OUT/bag.restart<N>; the run's end
+    merges them into one OUT/bag."""
     logs = settings.out / "logs"
     if restarts[name] >= settings.max_restarts:
         raise RuntimeError(
@@ -239,6 +240,24 @@ def restart(
     return start_process(settings, name, mode="a")
 
 
+def merge_recordings(settings: RunSettings, bag: Path, restarts: int) -> None:
+    """The bags of a recorder (`bag`) and of its restarts as one complete `bag` (the parts go
+    to `bag`.parts/)."""
+    from prefmpc_bringup.bag_repair import merge_in_place
+
+    parts = [bag, *(settings.out / f"bag.restart{n}" for n in range(1, restarts + 1))]
+    try:
+        merged = merge_in_place(bag, [p for p in parts if p.exists()])
+    except Exception as exc:  # the parts stay as they are, each readable by prefmpc
+        print(f"[supervisor] could not merge the recordings {parts}: {exc!r}", flush=True)
+        return
+    print(
+        f"[supervisor] {len(parts)} recordings merged into {bag} "
+        f"({sum(merged.messages.values())} messages; the parts in {bag}.parts)",
+        flush=True,
+    )
+
+
 def stop_processes(processes: list[subprocess.Popen]) -> None:
     """SIGINT (a recorder closes its bag), then wait; kill what does not stop in 15 s."""
     for process in processes:
@@ -256,6 +275,8 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
     """Each node in its own OS process through its executable; returns the summary."""
     settings.out.mkdir(parents=True, exist_ok=True)
     processes: dict[str, subprocess.Popen] = {}
+    restarts = dict.fromkeys(settings.nodes, 0)
+    bag = Path(settings.parameters("recorder").get("output", settings.bag))  # before restarts
     context = Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -264,7 +285,6 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
     try:
         for name in settings.nodes:
             processes[name] = start_process(settings, name)
-        restarts = dict.fromkeys(processes, 0)
         while True:
             executor.spin_once(timeout_sec=0.1)
             learner = processes["learner"]
@@ -283,3 +303,5 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
         monitor.destroy_node()
         executor.shutdown()
         rclpy.shutdown(context=context)
+        if restarts.get("recorder"):
+            merge_recordings(settings, bag, restarts["recorder"])

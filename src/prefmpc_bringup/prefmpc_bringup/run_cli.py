@@ -196,6 +196,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"prefmpc run: {args.strategy}, {args.iterations} iterations, seed {args.seed}, {mode}")
     if args.labeler == "human":
         print(f"labelling page: {page_url(settings)}  (or: prefmpc label --list)", flush=True)
+    recording = settings.parameters("recorder").get("output", settings.bag)  # (before restarts)
     start = time.monotonic()
     run = run_in_processes if args.processes else run_in_process
     try:
@@ -217,7 +218,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"{counts['reused_labels']} labels reused from the interrupted run")
     print(f"summary: {settings.summary_path}")
     if settings.record:
-        print(f"recording: {settings.parameters('recorder')['output']}")
+        print(f"recording: {recording}")
     return 0
 
 

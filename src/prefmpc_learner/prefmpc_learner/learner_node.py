@@ -274,11 +274,18 @@ class LearnerNode(GraphNode):
 
     async def run_episode(self, task: SimTask):
         """One trajectory of `task` through the graph, from the plant's record of the episode;
-        an episode with mixed theta versions, or whose record does not fit, is rerun."""
+        an episode with mixed theta versions, whose record does not fit, or lost, is rerun (the
+        theta published again first when the MPC may have lost it: a restarted MPC answers
+        with version 0 until the latched theta reaches it)."""
         controller, state_id = task.key
         purpose = self.purpose(state_id)
-        version = await self.activate(controller, task.theta, task.theta_version)
         for attempt in range(1, self.max_attempts + 1):
+            try:
+                version = await self.activate(controller, task.theta, task.theta_version)
+            except TimedOutError as exc:  # no MPC to acknowledge it: restarting, or gone
+                problem = f"found no MPC ({exc})"
+                self.count_rerun(controller, state_id, problem, attempt)
+                continue
             self.episode_id += 1
             self.episode_steps = task.n_steps
             self.episode_done = Future()
@@ -299,19 +306,24 @@ class LearnerNode(GraphNode):
                 problem = f"sent a record that does not fit: {exc}"
             except TimedOutError as exc:  # a plant or MPC that died: the episode is lost
                 problem = f"was lost ({exc})"
+                self.active_controller = None
             else:
                 mixed = record.mixed_versions(version)
                 if not mixed:
                     self.episode_of[task.key] = self.episode_id
                     return record.trajectory(controller, version)
                 problem = f"saw theta versions {mixed} besides {version}"
-            self.counts["reruns"] += 1
-            self.get_logger().warning(
-                f"episode {self.episode_id} ({controller}, {state_id}) {problem}; "
-                f"rerun {attempt}/{self.max_attempts}"
-            )
+                if 0 in mixed:  # controls without a theta: an MPC that restarted
+                    self.active_controller = None
+            self.count_rerun(controller, state_id, f"episode {self.episode_id} {problem}", attempt)
         raise GraphError(
             f"{controller} on {state_id}: no clean episode in {self.max_attempts} attempts"
+        )
+
+    def count_rerun(self, controller: str, state_id: str, problem: str, attempt: int) -> None:
+        self.counts["reruns"] += 1
+        self.get_logger().warning(
+            f"({controller}, {state_id}) {problem}; rerun {attempt}/{self.max_attempts}"
         )
 
     def purpose(self, state_id: str) -> str:
