@@ -43,3 +43,4 @@ recorder:
   ros__parameters:
     output: ""                  # bag folder (rosbag2 + MCAP); set by `prefmpc run --out`
     flush_period: 0.5           # seconds between forced chunk flushes (what a crash can lose)
+    drain_period: 0.05          # seconds between takes of the recorded topics' queues
