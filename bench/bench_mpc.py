@@ -256,24 +256,31 @@ def bench_admm_limit(repeats: int = 2000) -> dict[str, Any]:
     zeros = (np.zeros(mpc.n_variables), np.zeros(mpc.n_constraints))
     ws = (mpc._ws_x.copy(), mpc._ws_y.copy())
 
-    def per_solve(max_iter: int, check: int, start=zeros, eps: float = 1e-15) -> float:
-        settings.max_iter, settings.check_termination = max_iter, check
-        settings.eps_abs = settings.eps_rel = eps
-        core.update_settings(settings)  # (rho adapts only at iteration 25: never here)
-        best = math.inf
-        for _ in range(5):
+    # (max_iter, check_termination, start, eps): rho adapts only at iteration 25, never here
+    configs = {
+        "it24": (24, 0, zeros, 1e-15),
+        "it4": (4, 0, zeros, 1e-15),
+        "chk24": (24, 1, zeros, 1e-15),
+        "chk4": (4, 1, zeros, 1e-15),
+        "one": (1, 1, ws, 1e-7),
+    }
+    best = dict.fromkeys(configs, math.inf)
+    batch = max(repeats // 10, 1)
+    for _ in range(10):  # interleaved, so that every configuration sees the same load
+        for name, (max_iter, check, start, eps) in configs.items():
+            settings.max_iter, settings.check_termination = max_iter, check
+            settings.eps_abs = settings.eps_rel = eps
+            core.update_settings(settings)
             t0 = time.perf_counter()
-            for _ in range(repeats // 5):
+            for _ in range(batch):
                 core.warm_start(*start)
                 core.solve()
+            best[name] = min(best[name], (time.perf_counter() - t0) / batch)
             if max_iter > 1 and core.info.iter != max_iter:
                 raise RuntimeError(f"OSQP stopped at {core.info.iter} < {max_iter} iterations")
-            best = min(best, (time.perf_counter() - t0) / (repeats // 5))
-        return best
-
-    iteration = (per_solve(24, 0) - per_solve(4, 0)) / 20
-    with_check = (per_solve(24, 1) - per_solve(4, 1)) / 20
-    one = per_solve(1, 1, ws, 1e-7)
+    iteration = (best["it24"] - best["it4"]) / 20
+    with_check = (best["chk24"] - best["chk4"]) / 20
+    one = best["one"]
     flops = admm_flops(mpc)
     gflops = machine_gflops()
     return {
