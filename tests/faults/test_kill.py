@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fault_helpers import TALLY
+from fault_helpers import TALLY, wait_for
 from prefmpc_bringup.cli import main
 
 SIZES = ["--iterations", "2", "--pool-size", "12", "--initial-size", "5", "--eval-states", "3",
@@ -174,3 +174,110 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
             {"injected": killed.count(node), "runs completed": 1, "labels lost": 0,
              "asked twice": len(got) - len({r["query_id"] for r in got})}
         )  # fmt: skip
+
+
+class ScriptedPerson:
+    """A person at the labelling node: answers what /prefmpc/pending shows with the oracle's
+    preference function (again when an answer got no reply: the node went down), and notes a
+    query shown again after an answer to it was taken."""
+
+    def __init__(self, context) -> None:
+        import rclpy
+
+        from prefmpc_learner.metrics import EPS
+        from prefmpc_learner.preference import PreferenceFunction
+        from prefmpc_msgs.msg import PendingSet
+        from prefmpc_msgs.srv import Answer
+        from prefmpc_plant import graph
+        from prefmpc_plant.model import DEFAULT_PLANT
+        from prefmpc_plant.plant_node import make_plant
+
+        self.node = rclpy.create_node("scripted_person", context=context)
+        self.prefer = PreferenceFunction(make_plant(DEFAULT_PLANT, 0.0).C, EPS)
+        self.answer = self.node.create_client(Answer, graph.ANSWER_SERVICE)
+        self.node.create_subscription(
+            PendingSet, graph.PENDING_TOPIC, self.on_pending, graph.PENDING_QOS
+        )
+        self.taken: set[str] = set()  # answers the node stored
+        self.in_flight: dict[str, float] = {}  # query id -> when it was answered
+        self.shown_again: list[str] = []  # queries pending again after their answer was taken
+        self.Answer = Answer
+
+    def on_pending(self, msg) -> None:
+        from prefmpc_learner.messages import trajectory_from_message
+
+        for query in msg.queries:
+            qid = query.query_id
+            if qid in self.taken:
+                self.shown_again.append(qid)
+                continue
+            if time.monotonic() - self.in_flight.get(qid, -1e9) < 2.0:
+                continue
+            if not self.answer.service_is_ready():
+                continue
+            better = self.prefer.compare(
+                trajectory_from_message(query.first), trajectory_from_message(query.second)
+            )
+            choice = self.Answer.Request.FIRST if better else self.Answer.Request.SECOND
+            self.in_flight[qid] = time.monotonic()
+            future = self.answer.call_async(self.Answer.Request(query_id=qid, choice=choice))
+            future.add_done_callback(lambda f, q=qid: self.on_reply(q, f))
+
+    def on_reply(self, query_id: str, future) -> None:
+        reply = future.result()
+        self.in_flight.pop(query_id, None)
+        if reply.accepted or reply.reason.startswith("already answered"):
+            self.taken.add(query_id)
+
+
+def test_a_human_node_killed_while_a_person_labels_loses_and_repeats_nothing(
+    ros_context, executor, tmp_path
+):
+    """The labelling node SIGKILLed three times while a (scripted) person answers on it: its
+    restarts resume the pending queries, the learner resends what it lost, the person answers
+    every query once, and the labels and final theta equal the oracle's run."""
+    calm = tmp_path / "calm"
+    assert main(["run", "--out", str(calm), "--no-record", *SIZES]) == 0
+    person = ScriptedPerson(ros_context)
+    executor.add_node(person.node)
+    out, log = tmp_path / "human", tmp_path / "human.log"
+    labels = out / "labels.jsonl"
+    run = _prefmpc(
+        "run", "--processes", "--labeler", "human", "--no-record", "--out", str(out), *SIZES,
+        "--set", "human.web=false", "--set", "learner.label_resend=1.0", log=log,
+    )  # fmt: skip
+    for count in (1, 3, 5):
+        deadline = time.monotonic() + 240
+        while _lines(labels) < count:
+            assert run.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, f"fewer than {count} labels in 240 s"
+            executor.spin_once(timeout_sec=0.02)
+        pid = None
+        while pid is None:
+            executor.spin_once(timeout_sec=0.02)
+            pid = _node_pid(run.pid, "human")
+        os.kill(pid, signal.SIGKILL)
+        wait_for(executor, lambda: False, timeout=0.7)  # the supervisor sees it
+    deadline = time.monotonic() + 300
+    while run.poll() is None:
+        assert time.monotonic() < deadline, log.read_text()[-3000:]
+        executor.spin_once(timeout_sec=0.02)
+    assert run.returncode == 0, log.read_text()[-3000:]
+    assert log.read_text().count("human exited (code -9); restart") == 3
+
+    whole = json.loads((calm / "summary.json").read_text())
+    final = json.loads((out / "summary.json").read_text())
+    for name in "QRP":
+        np.testing.assert_array_equal(final["theta"][name], whole["theta"][name])
+    fields = ("query_id", "pair_id", "first", "second", "label")
+    calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
+    got = [json.loads(line) for line in labels.read_text().splitlines()]
+    assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
+    # every label is the person's (an answer stored just before a kill may have lost its reply)
+    assert person.taken <= {r["query_id"] for r in got}
+    assert {r["answered_by"] for r in got} == {"human:service"}
+    assert person.shown_again == []  # no answered query was put before the person again
+    TALLY["SIGKILL human (supervised, a person labelling)"].update(
+        {"injected": 3, "runs completed": 1, "labels lost": len(calm_labels) - len(got),
+         "asked twice": len(person.shown_again)}
+    )  # fmt: skip
