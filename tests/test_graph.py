@@ -69,11 +69,11 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
 @pytest.mark.parametrize(
     ("strategy", "options"),
     [
+        ("pool", {"recipe": "paper"}),
+        ("qs", {"recipe": "paper"}),
+        ("random", {"recipe": "paper"}),
         ("qs", {}),
         ("random", {}),
-        ("pool", {"recipe": "prefmpc"}),
-        ("qs", {"recipe": "prefmpc"}),
-        ("random", {"recipe": "prefmpc"}),
         ("pool", {"recipe": "prefmpc", "acquisition": "bald"}),
         ("qs", {"recipe": "prefmpc", "qs_x0": "uncertain"}),
     ],
@@ -83,7 +83,7 @@ def test_every_recipe_and_strategy_through_the_graph_equals_the_direct_simulatio
 ):
     summary = run_in_process(settings(tmp_path, strategy, **options), lambda status: None)
     assert_same_run(summary, direct(strategy, **options))
-    assert summary["config"]["recipe"] == options.get("recipe", "paper")
+    assert summary["config"]["recipe"] == options.get("recipe", ALConfig.recipe)
     assert all(h["stability"]["spectral_radius"] >= 0.0 for h in summary["history"])
 
 

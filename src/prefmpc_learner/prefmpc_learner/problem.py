@@ -80,7 +80,7 @@ class ALConfig:
     adam_steps: int = 1000
     lr: float = 1e-3
     lbfgs_maxiter: int = 500
-    recipe: str = "paper"
+    recipe: str = "prefmpc"
     acquisition: str = "ud"
     qs_x0: str = "farthest"
     qs_x0_candidates: int = 8

@@ -21,6 +21,7 @@ SMALL = ALConfig(
     n_steps=10,
     adam_steps=50,
     lbfgs_maxiter=50,
+    recipe="paper",
 )
 
 

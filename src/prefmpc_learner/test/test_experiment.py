@@ -128,7 +128,7 @@ def test_matches_run_direct():
     """The experiment's runs are run_direct's with the batched simulator (same streams)."""
     al = ALConfig(
         n_controllers=4, n_initial=6, n_pool=8, n_eval=3, iterations=2, horizon=8, n_steps=10,
-        adam_steps=50, lbfgs_maxiter=50,
+        adam_steps=50, lbfgs_maxiter=50, recipe="paper",
     )  # fmt: skip
     config = ex.ExperimentConfig(seeds=(3,), recipes=("paper",), n_test=4, al=al)
     seed = run_seed(config, 3)
