@@ -1,11 +1,16 @@
 """Pieces of the fault suite: a probe node that sees what the nodes say (/rosout, statuses,
-controls), Hypothesis strategies of malformed messages, and the tally of injected faults."""
+controls), Hypothesis strategies of malformed messages, real file systems that are read-only or
+full (tmpfs, mounted by root), and the tally of injected faults."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import subprocess
 import time
 from collections import Counter, defaultdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,6 +36,48 @@ TALLY: dict[str, Counter] = defaultdict(Counter)
 ROSOUT_QOS = QoSProfile(
     depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
 )
+
+
+ROOT = os.geteuid() == 0  # only root mounts the tmpfs file systems of the storage faults
+
+
+def _mount(path: Path, options: str) -> bool:
+    path.mkdir(parents=True, exist_ok=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
+        capture_output=True,
+        check=False,
+    )
+    return done.returncode == 0
+
+
+@contextlib.contextmanager
+def tmpfs(path: Path, options: str):
+    """A tmpfs with `options` (e.g. "ro,size=64k") on `path`: True, or False when it cannot be
+    mounted (not root); unmounted after."""
+    if not (ROOT and _mount(path, options)):
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        subprocess.run(["umount", "-l", str(path)], check=False)
+
+
+def fill_up(folder: Path) -> Path:
+    """Fill the file system of `folder` to its last bytes with the file `folder`/filler."""
+    filler = folder / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    try:
+        with contextlib.suppress(OSError):
+            while os.write(fd, b"\0" * 65536):
+                pass
+        with contextlib.suppress(OSError):
+            while os.write(fd, b"\0" * 512):
+                pass
+    finally:
+        os.close(fd)
+    return filler
 
 
 def tally(kind: str, outcome: str) -> None:

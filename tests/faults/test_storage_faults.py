@@ -7,9 +7,7 @@ mounts them; as another user the read-only folder is a chmod 555 one and the ful
 
 from __future__ import annotations
 
-import contextlib
 import errno
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -17,40 +15,17 @@ from pathlib import Path
 import pytest
 from rclpy.parameter import Parameter
 
-from fault_helpers import X0, tally, valid_trajectory, wait_for
+from fault_helpers import ROOT, X0, fill_up, tally, tmpfs, valid_trajectory, wait_for
 from prefmpc_human.human_node import HumanNode
 from prefmpc_learner.durable_log import DurableLog, DurableLogError
 from prefmpc_msgs.srv import Answer, Compare
 from prefmpc_plant import graph
 
-ROOT = os.geteuid() == 0
-
-
-def _mount(path: Path, options: str) -> bool:
-    path.mkdir(parents=True, exist_ok=True)
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
-        capture_output=True,
-        check=False,
-    )
-    return done.returncode == 0
-
-
-@contextlib.contextmanager
-def _mounted(path: Path, options: str):
-    if not (ROOT and _mount(path, options)):
-        yield False
-        return
-    try:
-        yield True
-    finally:
-        subprocess.run(["umount", "-l", str(path)], check=False)
-
 
 @pytest.fixture
 def read_only_dir(tmp_path):
     folder = tmp_path / "ro"
-    with _mounted(folder, "ro,size=64k") as mounted:
+    with tmpfs(folder, "ro,size=64k") as mounted:
         if not mounted:
             if ROOT:
                 pytest.fail("root could not mount a read-only tmpfs")
@@ -65,22 +40,11 @@ def read_only_dir(tmp_path):
 def small_disk(tmp_path):
     """A 64 KiB file system, and a function that fills it up to its last bytes."""
     folder = tmp_path / "small"
-    with _mounted(folder, "size=64k") as mounted:
+    with tmpfs(folder, "size=64k") as mounted:
         if not mounted:
             pytest.skip("filling a disk needs root (a 64 KiB tmpfs)")
 
-        def fill() -> Path:
-            filler = folder / "filler"
-            fd = os.open(filler, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
-            try:
-                with contextlib.suppress(OSError):
-                    while os.write(fd, b"\0" * 512):
-                        pass
-            finally:
-                os.close(fd)
-            return filler
-
-        yield folder, fill
+        yield folder, lambda: fill_up(folder)
 
 
 def test_a_log_in_a_read_only_folder_fails_when_opened(read_only_dir):

@@ -15,10 +15,16 @@ to ~20 ms on the development VM, stalling the one-process graph by as much).
 Such a file has no summary or footer and no metadata.yaml: mcap's `NonSeekingReader` reads it
 linearly (`iter_messages(log_time_order=False)`, up to an `EndOfFile` at the cut), while
 rosbags' AnyReader and mcap's seeking reader refuse it (see test_bag_writer.py).
+
+A disk that fills up or turns read-only (an OSError in a write, a flush or the background
+fsync) fails the writer for good: the error is kept, every later `write` or `flush` raises
+`BagWriteError` (naming the file and the system's reason), and `close` only releases the file.
+What was flushed before stays readable as a cut file (`prefmpc repair` completes it).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -48,6 +54,20 @@ def _yaml_text(data: Any) -> str:
     stream = StringIO()
     yaml.dump(data, stream)
     return stream.getvalue()
+
+
+class BagWriteError(OSError):
+    """The bag cannot be written (a full disk, a read-only file system): `cannot write FILE:
+    REASON`, with the errno of the OSError that stopped it."""
+
+    def __init__(self, path: Path, error: OSError) -> None:
+        reason = error.strerror or str(error)
+        super().__init__(error.errno, f"cannot write {path}: {reason}")
+        self.path = path
+        self.reason = reason
+
+    def __str__(self) -> str:
+        return str(self.strerror)
 
 
 def type_hash(ros_type: str, store: Typestore) -> str:
@@ -87,6 +107,7 @@ class BagWriter:
         self._end_ns = 0
         self._last_flush = time.monotonic()
         self.closed = False
+        self.error: BagWriteError | None = None  # set once, by the first write that failed
         self._sync_wanted = threading.Event()
         self._syncer = threading.Thread(target=self._sync_loop, name="bag-fsync", daemon=True)
         self._syncer.start()
@@ -106,6 +127,19 @@ class BagWriter:
         `type_description_hash` of metadata.yaml under its own type names and fails on service
         types, so metadata.yaml leaves it empty for them.
         """
+        self._check()
+        try:
+            return self._add_topic(topic, ros_type, offered_qos_profiles, topic_type_hash)
+        except OSError as error:
+            raise self._failed(error) from error
+
+    def _add_topic(
+        self,
+        topic: str,
+        ros_type: str,
+        offered_qos_profiles: Sequence[Qos],
+        topic_type_hash: str | None,
+    ) -> int:
         if ros_type not in self._schemas:
             msgdef, _ = self.store.generate_msgdef(rosbags_type(ros_type), ros_version=2)
             self._schemas[ros_type] = self._mcap.register_schema(
@@ -140,14 +174,19 @@ class BagWriter:
         log_time_ns: int,
         publish_time_ns: int | None = None,
     ) -> None:
-        """Append one CDR message; flush when the last flush is `flush_period` old."""
-        self._mcap.add_message(
-            channel_id=channel_id,
-            log_time=log_time_ns,
-            data=data,
-            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-            sequence=self._counts[channel_id],
-        )
+        """Append one CDR message; flush when the last flush is `flush_period` old.
+        `BagWriteError` once the file cannot be written."""
+        self._check()
+        try:
+            self._mcap.add_message(
+                channel_id=channel_id,
+                log_time=log_time_ns,
+                data=data,
+                publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                sequence=self._counts[channel_id],
+            )
+        except OSError as error:
+            raise self._failed(error) from error
         self._counts[channel_id] += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
         self._end_ns = max(self._end_ns, log_time_ns)
@@ -156,8 +195,12 @@ class BagWriter:
 
     def flush(self) -> None:
         """Close the current chunk and write it to the OS: a kill after this loses none of it;
-        the fsync follows in the background."""
-        self._mcap.flush()
+        the fsync follows in the background. `BagWriteError` once the file cannot be written."""
+        self._check()
+        try:
+            self._mcap.flush()
+        except OSError as error:
+            raise self._failed(error) from error
         self._sync_wanted.set()
         self._last_flush = time.monotonic()
 
@@ -168,7 +211,21 @@ class BagWriter:
             if self.closed:
                 return
             self._sync_wanted.clear()  # before the fsync: a later flush asks for another one
-            os.fsync(fd)
+            try:
+                os.fsync(fd)
+            except OSError as error:  # the next write or flush raises it
+                self._failed(error)
+                return
+
+    def _failed(self, error: OSError) -> BagWriteError:
+        """Keep the first error: from now on the file is not written any more."""
+        if self.error is None:
+            self.error = BagWriteError(self.path, error)
+        return self.error
+
+    def _check(self) -> None:
+        if self.error is not None:
+            raise self.error
 
     def metadata(self) -> dict[str, Any]:
         """The `rosbag2_bagfile_information` of metadata.yaml, as rosbags writes version 9."""
@@ -201,12 +258,28 @@ class BagWriter:
         }
 
     def close(self) -> None:
-        """Write the summary (and rosbag2's metadata record) and metadata.yaml; idempotent."""
+        """Write the summary (and rosbag2's metadata record) and metadata.yaml; idempotent.
+        A failed writer (`error`) only releases its file, which stays cut where it failed."""
         if self.closed:
             return
         self.closed = True
         self._sync_wanted.set()
         self._syncer.join()
+        if self.error is not None:
+            self._release()
+            return
+        try:
+            self._finish()
+        except OSError as error:
+            self._release()
+            raise self._failed(error) from error
+
+    def _release(self) -> None:
+        """Close the file without writing what is still buffered (the disk refused it)."""
+        with contextlib.suppress(OSError, ValueError):
+            self._file.detach().close()  # the raw file: no buffer to flush
+
+    def _finish(self) -> None:
         info = self.metadata()
         self._mcap.flush()
         # rosbag2 rebuilds a bag's metadata from this record when metadata.yaml is missing.

@@ -6,6 +6,7 @@ apply the same overrides, so a run is the same graph either way; only the transp
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import importlib
 import json
@@ -28,6 +29,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
+from prefmpc_bringup.bag_writer import BagWriteError
+from prefmpc_bringup.recorder_node import EXIT_CANNOT_WRITE, STOPPED
 from prefmpc_msgs.msg import LearnerStatus
 from prefmpc_plant import graph
 from prefmpc_plant.graph_node import GraphNode
@@ -106,6 +109,33 @@ class RunSettings:
         return self.out / "summary.json"
 
 
+class StorageError(RuntimeError):
+    """The recording cannot be written (a full disk, a read-only folder): the run ends at once,
+    not restarted; `prefmpc run` exits EXIT_CANNOT_WRITE with this message."""
+
+
+def storage_failure(settings: RunSettings, reason: str, bag: Path) -> StorageError:
+    """What ended the run, where, and what of it is kept."""
+    labels = settings.out / "labels.jsonl"
+    count = len(labels.read_bytes().splitlines()) if labels.exists() else 0
+    return StorageError(
+        f"the disk is full or not writable: the recorder {reason}; the run ended. What it "
+        f"wrote so far is kept: {count} labels in {labels} ({settings.summary_path.name} is "
+        f"written at a run's end), the bag up to its last flush in {bag} (complete it with: "
+        f"prefmpc repair {bag})"
+    )
+
+
+def _recorder_reason(settings: RunSettings, code: int) -> str:
+    """The reason in the recorder's error line (`recording stopped: cannot write F: R`)."""
+    log = settings.out / "logs" / "recorder.log"
+    with contextlib.suppress(OSError):
+        for line in reversed(log.read_text(errors="replace").splitlines()):
+            if STOPPED in line:
+                return line.split(STOPPED, 1)[1].split(" (the disk is full", 1)[0]
+    return f"exited (code {code}) without saying why; see {log}"
+
+
 class StatusMonitor(GraphNode):
     """Calls `on_status` for every /learner/status message (progress for the command line)."""
 
@@ -171,9 +201,12 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
         gc.collect()
         gc.freeze()
         learner = next(n for n in nodes if n.get_name() == "learner")
-        executor.spin_until_future_complete(learner.done)
-        # Let the recorder take the learner's last status and theta before the bag closes.
-        executor.spin_until_future_complete(Future(), timeout_sec=FINAL_SPIN)
+        try:
+            executor.spin_until_future_complete(learner.done)
+            # Let the recorder take the learner's last status and theta before the bag closes.
+            executor.spin_until_future_complete(Future(), timeout_sec=FINAL_SPIN)
+        except BagWriteError as error:  # the recorder said why and stopped recording
+            raise storage_failure(settings, str(error), error.path.parent) from None
         return learner.done.result()
     finally:
         gc.unfreeze()
@@ -291,6 +324,11 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
             if learner.poll() is not None and learner.returncode >= 0:
                 break  # done, or stopped on an error that a restart would repeat
             for name in [n for n, p in processes.items() if p.poll() is not None]:
+                code = processes[name].returncode
+                if name == "recorder" and code == EXIT_CANNOT_WRITE:  # a restart would repeat it
+                    reason = _recorder_reason(settings, code)
+                    output = Path(settings.parameters("recorder").get("output", settings.bag))
+                    raise storage_failure(settings, reason, output)
                 processes[name] = restart(settings, name, processes[name], restarts)
         if learner.returncode != 0:
             raise RuntimeError(

@@ -16,6 +16,12 @@ Times: a message's log time is its wall-clock receive time as the middleware sta
 arrival, its publish time the publisher's send time (as rosbag2 records them), so a bag plays
 back at real speed even when the graph runs on simulated time (`use_sim_time`); the sim time of
 a message is in its own header stamp.
+
+A bag that cannot be written (a full disk, a read-only file system: an OSError in the writer's
+fsync thread or in a drain or flush here) stops the recording: one error names the file and the
+system's reason, the subscriptions go, and `BagWriteError` ends the spin (`main` exits
+EXIT_CANNOT_WRITE, which the supervisor of `prefmpc run --processes` does not restart). What was
+flushed before stays readable.
 """
 
 from __future__ import annotations
@@ -52,7 +58,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-from prefmpc_bringup.bag_writer import BagWriter
+from prefmpc_bringup.bag_writer import BagWriteError, BagWriter
 from prefmpc_bringup.typestore import message_class
 from prefmpc_plant.graph_node import GraphNode
 
@@ -73,6 +79,8 @@ DISCOVERED_NAMESPACES = ("/plant/", "/mpc/", "/learner/", "/prefmpc/")
 SERVICE_EVENT_SUFFIX = "/_service_event"
 # Deep enough that a lockstep burst is not dropped between two drains or while a chunk is written.
 QUEUE_DEPTH = 1000
+EXIT_CANNOT_WRITE = 74  # sysexits' EX_IOERR: the bag cannot be written; a restart would repeat it
+STOPPED = "recording stopped: "  # the start of the recorder's one error line (the supervisor's)
 
 
 def subscription_qos(publishers: list[TopicEndpointInfo]) -> QoSProfile:
@@ -200,11 +208,27 @@ class Recorder(GraphNode):
         )
 
     def on_timer(self) -> None:
-        self.drain()
-        if time.monotonic() - self._last_check >= self.flush_period:
-            self._last_check = time.monotonic()
-            self.bag.flush()
-            self.subscribe_new_topics()
+        try:
+            self.drain()
+            if time.monotonic() - self._last_check >= self.flush_period:
+                self._last_check = time.monotonic()
+                self.bag.flush()
+                self.subscribe_new_topics()
+        except BagWriteError as error:
+            self.stop_recording(error)
+            raise
+
+    def stop_recording(self, error: BagWriteError) -> None:
+        """Say once why the bag cannot be written, and take nothing more to write."""
+        self.timer.cancel()
+        for sub, _ in self._drained:
+            self.destroy_subscription(sub)
+        self._drained.clear()
+        self._drained_ids.clear()
+        self.get_logger().error(
+            f"{STOPPED}{error} (the disk is full or not writable); what was flushed before "
+            f"stays readable (complete it with: prefmpc repair {self.bag.folder})"
+        )
 
     def drain(self) -> int:
         """Write every message queued on the recorded topics, in receive-time order; returns
@@ -265,7 +289,7 @@ class Recorder(GraphNode):
         self.bag.write(channel, data, time.time_ns())
 
     def destroy_node(self) -> None:
-        if not self.bag.closed:
+        if not self.bag.closed and self.bag.error is None:
             try:
                 self.drain()
             except Exception as error:  # closing the bag matters more
@@ -279,7 +303,8 @@ def _interrupt(signum: int, frame: Any) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Record until SIGINT or SIGTERM (exit 0, bag closed); external shutdown exits 1.
+    """Record until SIGINT or SIGTERM (exit 0, bag closed); external shutdown exits 1, a bag
+    that cannot be written (full disk, read-only) EXIT_CANNOT_WRITE at once.
 
     rclpy's own signal handlers are off: they turn both signals into ExternalShutdownException.
     Python's handlers run between callbacks, so the wall-clock flush timer bounds the delay.
@@ -298,6 +323,8 @@ def main(args: list[str] | None = None) -> int:
         pass
     except ExternalShutdownException:
         return 1
+    except BagWriteError:  # said by stop_recording
+        return EXIT_CANNOT_WRITE
     finally:
         recorder.destroy_node()
         rclpy.try_shutdown()

@@ -162,7 +162,13 @@ def resumed(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
+    from prefmpc_bringup.graph_run import (
+        EXIT_CANNOT_WRITE,
+        RunSettings,
+        StorageError,
+        run_in_process,
+        run_in_processes,
+    )
 
     bag = None
     if args.resume is not None:
@@ -201,6 +207,10 @@ def main(args: argparse.Namespace) -> int:
     run = run_in_processes if args.processes else run_in_process
     try:
         summary = run(settings, print_status)
+    except StorageError as exc:  # the disk the bag is on: not a node to restart
+        print(f"prefmpc run: {exc}", file=sys.stderr)
+        print(f"free space, then continue it with: prefmpc run --resume {out}", file=sys.stderr)
+        return EXIT_CANNOT_WRITE
     except RuntimeError as exc:  # a node failed: the labels so far are durable
         print(f"prefmpc run: {exc}", file=sys.stderr)
         print(f"continue it with: prefmpc run --resume {out}", file=sys.stderr)
