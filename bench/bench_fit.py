@@ -11,7 +11,6 @@ largest loss difference to Clarabel are printed with them.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ import scipy.linalg
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from timing import Figure, table
+from timing import Figure, median_time, table
 
 from prefmpc_learner.convex_fit import fit, fit_many
 from prefmpc_learner.surrogate import features
@@ -67,15 +66,6 @@ def clarabel(fT, fS, y, s, rho, nx: int = 6, nu: int = 2) -> float:
     problem = cp.Problem(cp.Minimize(loss + rho * sum(cp.trace(M) for M in mats)))
     problem.solve(solver=cp.CLARABEL)
     return float(problem.value)
-
-
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def bench(n: int, repeats: int) -> list[Figure]:

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 from scipy.optimize import minimize
+from timing import median_time
 
 from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.direct import BatchSimulator, run_direct
@@ -22,15 +23,6 @@ from prefmpc_learner.surrogate import Layout, PreferenceSurrogate, features, par
 from prefmpc_learner.trajectory import simulate
 from prefmpc_mpc.mpc import MPC
 from prefmpc_plant.model import oscillating_masses
-
-
-def _median_time(fn, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _dataset(n: int, seed: int = 0):
@@ -100,13 +92,13 @@ def bench_training() -> dict[str, float]:
         t0 = time.perf_counter()
         model.fit(fT, fS, y, init=init)
         out[f"train_{n}_first_call_incl_compile"] = time.perf_counter() - t0
-        jit_t = _median_time(lambda: model.fit(fT, fS, y, init=init))  # noqa: B023
+        jit_t = median_time(lambda: model.fit(fT, fS, y, init=init))  # noqa: B023
         base_loss = [0.0]
 
         def baseline(fT=fT, fS=fS, y=y, init=init, base_loss=base_loss):
             base_loss[0] = _numpy_fit(fT, fS, y, init)
 
-        base_t = _median_time(baseline, repeats=1)
+        base_t = median_time(baseline, repeats=1)
         out[f"train_{n}_jit"] = jit_t
         out[f"train_{n}_numpy_baseline"] = base_t
         out[f"train_{n}_speedup_x"] = base_t / jit_t
@@ -132,7 +124,7 @@ def bench_certified_fit() -> dict[str, float]:
         W, R = np.repeat(masks, rhos.size, axis=0), np.tile(rhos, masks.shape[0])
         fit_many(fT, fS, y, W, R, nu=2)  # compile
         fits = []
-        out[f"certified_{n}_jax"] = _median_time(
+        out[f"certified_{n}_jax"] = median_time(
             lambda: fits.append(fit_many(fT, fS, y, W, R, nu=2))  # noqa: B023
         )
         out[f"certified_{n}_worst_rel_gap"] = max(f.rel_gap for f in fits[-1])
@@ -145,7 +137,7 @@ def bench_certified_fit() -> dict[str, float]:
                 loss = cp.sum(cp.multiply(s, cp.logistic(z) - cp.multiply(y, z))) / s.sum()
                 cp.Problem(cp.Minimize(loss + r * cp.sum_squares(d))).solve(solver=cp.CLARABEL)
 
-        out[f"certified_{n}_clarabel"] = _median_time(clarabel, repeats=1)
+        out[f"certified_{n}_clarabel"] = median_time(clarabel, repeats=1)
     return out
 
 
