@@ -42,7 +42,10 @@ def test_metrics_and_counts_equal_summary_json(report, summary):
     assert math.isclose(
         report["metrics"]["eval_mean_settling"], summary["metrics"]["eval_mean_settling"]
     )
-    assert report["counts"] == summary["counts"]
+    # a resumed run's reused labels were never asked, so no recording can show them
+    counts = {k: v for k, v in summary["counts"].items() if k != "reused_labels"}
+    assert report["counts"] == counts
+    assert summary["counts"]["reused_labels"] == 0
     assert report["theta_versions"] == summary["theta_versions"]
 
 

@@ -141,6 +141,6 @@ def test_prefmpc_bald_and_uncertain_synthesis(plant):
 
 def test_paper_recipe_rejects_posterior_options():
     with pytest.raises(ValueError, match="posterior"):
-        ALConfig(acquisition="bald")
+        ALConfig(recipe="paper", acquisition="bald")
     with pytest.raises(ValueError, match="recipe"):
         ALConfig(recipe="nope")
