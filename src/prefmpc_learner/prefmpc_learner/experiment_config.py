@@ -12,6 +12,7 @@ from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPES, ALConfig
 from prefmpc_learner.strategies import STRATEGIES
 
 __all__ = [
+    "BEST_C0",
     "DEFAULT_DIVERSITY",
     "ExperimentConfig",
     "Run",
@@ -20,6 +21,8 @@ __all__ = [
     "parse_seeds",
 ]
 
+BEST_C0 = "best_c0"
+"""Name of the best C^0 controller beside the runs of a seed."""
 DEFAULT_DIVERSITY = "Dp+d"
 """The D^k variant of the run named plain "pool" (the paper's recommendation)."""
 

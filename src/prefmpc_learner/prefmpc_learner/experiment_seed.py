@@ -32,7 +32,7 @@ import numpy as np
 
 from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.direct import BatchSimulator, drive
-from prefmpc_learner.experiment_config import ExperimentConfig
+from prefmpc_learner.experiment_config import BEST_C0, ExperimentConfig
 from prefmpc_learner.experiment_stats import compare_to_full
 from prefmpc_learner.metrics import max_abs_u, settling_time
 from prefmpc_learner.preference import PreferenceFunction
@@ -40,9 +40,7 @@ from prefmpc_learner.problem import split_generators
 from prefmpc_learner.trajectory import simulate_batch
 from prefmpc_mpc.theta import Theta
 
-__all__ = ["BEST_C0", "run_seed"]
-
-BEST_C0 = "best_c0"
+__all__ = ["run_seed"]
 
 
 class _Scorer:

@@ -30,11 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from prefmpc_learner.experiment_config import BEST_C0
 from prefmpc_learner.preference import preference_from_scores
 
 __all__ = ["ci95", "compare_to_full", "summarize"]
-
-BEST_C0 = "best_c0"
 
 
 def ci95(values: Sequence[float | None]) -> dict[str, Any]:
@@ -152,7 +151,7 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
     first_full = next(iter(fulls.values()), None)
 
     def block(seed_doc, name):
-        return seed_doc["best_c0"] if name == BEST_C0 else seed_doc["strategies"][name]
+        return seed_doc[BEST_C0] if name == BEST_C0 else seed_doc["strategies"][name]
 
     numbers = {
         n: [
