@@ -22,6 +22,21 @@ SIZES = ["--iterations", "2", "--pool-size", "12", "--initial-size", "5", "--eva
 KILL_AT = (2, 6)  # labels on disk when the learner is killed (the run has 5 + 2 = 7)
 
 
+def assert_same_run_as(calm, out, labels) -> tuple[list[dict], list[dict]]:
+    """The disturbed run in ``out`` ended like the undisturbed one in ``calm``: the same final
+    theta bit for bit and the same labels of the same queries, in order; returns both runs'
+    labels (disturbed, undisturbed)."""
+    whole = json.loads((calm / "summary.json").read_text())
+    final = json.loads((out / "summary.json").read_text())
+    for name in "QRP":
+        np.testing.assert_array_equal(final["theta"][name], whole["theta"][name])
+    fields = ("query_id", "pair_id", "first", "second", "label")
+    calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
+    got = [json.loads(line) for line in labels.read_text().splitlines()]
+    assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
+    return got, calm_labels
+
+
 def _lines(path: Path) -> int:
     return len(path.read_text().splitlines()) if path.exists() else 0
 
@@ -146,14 +161,7 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
     text = log.read_text()
     assert text.count("exited (code -9); restart") == len(SCHEDULE)
 
-    whole = json.loads((calm / "summary.json").read_text())
-    final = json.loads((out / "summary.json").read_text())
-    for name in "QRP":
-        np.testing.assert_array_equal(final["theta"][name], whole["theta"][name])
-    fields = ("query_id", "pair_id", "first", "second", "label")
-    calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
-    got = [json.loads(line) for line in labels.read_text().splitlines()]
-    assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
+    got, _ = assert_same_run_as(calm, out, labels)
     # the recordings before and after the recorder's restart are one complete OUT/bag now,
     # for prefmpc (every label in it) and rosbags; the parts are kept, the first one cut
     assert "recordings merged into" in text
@@ -265,14 +273,7 @@ def test_a_human_node_killed_while_a_person_labels_loses_and_repeats_nothing(
     assert run.returncode == 0, log.read_text()[-3000:]
     assert log.read_text().count("human exited (code -9); restart") == 3
 
-    whole = json.loads((calm / "summary.json").read_text())
-    final = json.loads((out / "summary.json").read_text())
-    for name in "QRP":
-        np.testing.assert_array_equal(final["theta"][name], whole["theta"][name])
-    fields = ("query_id", "pair_id", "first", "second", "label")
-    calm_labels = [json.loads(line) for line in (calm / "labels.jsonl").read_text().splitlines()]
-    got = [json.loads(line) for line in labels.read_text().splitlines()]
-    assert [[r[f] for f in fields] for r in got] == [[r[f] for f in fields] for r in calm_labels]
+    got, calm_labels = assert_same_run_as(calm, out, labels)
     # every label is the person's (an answer stored just before a kill may have lost its reply)
     assert person.taken <= {r["query_id"] for r in got}
     assert {r["answered_by"] for r in got} == {"human:service"}
