@@ -36,8 +36,13 @@ from prefmpc_learner.surrogate import capacity
 __all__ = ["DiagonalFit", "diagonal_columns", "fit_many"]
 
 ITERATIONS = 100
-"""Projected Newton steps per problem: ~10-20 typically, up to ~60 for separable labels at
-rho = 1e-5 (the optimum is far from the start); once converged a step changes nothing."""
+"""Most projected Newton steps per problem: ~10-20 typically, up to ~60 for separable labels at
+rho = 1e-5 (the optimum is far from the start)."""
+STOP_DISTANCE = 1e-9
+"""A problem stops once its certified distance to the minimiser, sqrt(gap / rho) by strong
+convexity, is below this relative to max(1, max d): the same labels then give the same theta to
+1e-8 whatever the number of steps, while staying above the rounding floor of the gradient
+(measured: ~1e-10 for rho = 10 on 300 labels)."""
 STEPS = jnp.asarray(0.5 ** np.arange(30))
 """Step sizes tried by the line search, largest first."""
 CERTIFIED_REL_GAP = 1e-6
@@ -45,7 +50,8 @@ CERTIFIED_REL_GAP = 1e-6
 
 class DiagonalFit(NamedTuple):
     """One certified fit: the matrices, the full-width weights w = (vec Q, vec R, vec P), the
-    objective, the certified bound ``gap`` on F - F*, and ``rel_gap`` = gap / max(1, |F|)."""
+    objective, the certified bound ``gap`` on F - F*, ``rel_gap`` = gap / max(1, |F|), and the
+    projected Newton ``steps`` taken."""
 
     Q: np.ndarray
     R: np.ndarray
@@ -56,6 +62,7 @@ class DiagonalFit(NamedTuple):
     rel_gap: float
     converged: bool
     rho: float
+    steps: int
 
 
 def diagonal_columns(nx: int, nu: int) -> np.ndarray:
@@ -80,22 +87,34 @@ def _gap(d, g, rho):
 
 @partial(jax.jit, static_argnames=("iterations",))
 def _fit_batch(G, y, S, rho, *, iterations: int):
-    """Projected Newton for every (weights, rho) row; returns d, F, gap per problem."""
+    """Projected Newton for every (weights, rho) row; returns d, F, gap, steps per problem.
+
+    A problem stops once its certified distance to the minimiser is below `STOP_DISTANCE` or a
+    step changes nothing; under vmap the batch runs until its slowest member stops, and a stopped
+    member's iterate stays as it is.
+    """
 
     def one(s, r):
         s = s / jnp.sum(s)
         m = G.shape[1]
 
-        def step(d, _):
-            z = G @ d
-            p = jax.nn.sigmoid(z)
+        def gradient(d):
+            return G.T @ (s * (jax.nn.sigmoid(G @ d) - y)) + 2.0 * r * d
+
+        def step(carry):
+            d, i, _ = carry
+            p = jax.nn.sigmoid(G @ d)
             g = G.T @ (s * (p - y)) + 2.0 * r * d
+            f0 = _objective(d, G, y, s, r)
+            scale = STOP_DISTANCE * jnp.maximum(1.0, jnp.max(d))
+            converged = _gap(d, g, r) <= r * scale * scale
             active = (d <= 1e-14) & (g > 0.0)
             H = (G.T * (s * p * (1.0 - p))) @ G + 2.0 * r * jnp.eye(m)
             free = ~active
             Hf = jnp.where(free[:, None] & free[None, :], H, jnp.eye(m))
-            dx = -jnp.linalg.solve(Hf, jnp.where(free, g, 0.0))
-            f0 = _objective(d, G, y, s, r)
+            # active coordinates go to their bound exactly (a leftover 1e-14 would keep the
+            # certificate's g_i d_i term, and the stop, from reaching rounding level)
+            dx = jnp.where(free, -jnp.linalg.solve(Hf, jnp.where(free, g, 0.0)), -d)
             # Armijo backtracking on the projection arc, every step size at once; candidates:
             # the Newton direction and (where its reduced Hessian misleads near a bound) the
             # gradient direction scaled by the Hessian's norm
@@ -107,13 +126,13 @@ def _fit_batch(G, y, S, rho, *, iterations: int):
             f1 = jax.vmap(lambda t: _objective(t, G, y, s, r))(trials)
             ok = f1 <= f0 + 1e-4 * ((trials - d[None, :]) @ g)
             pick = jnp.where(ok.any(), jnp.argmax(ok), jnp.argmin(f1))
-            return jnp.where(f1[pick] <= f0, trials[pick], d), None
+            new = jnp.where((f1[pick] <= f0) & ~converged, trials[pick], d)
+            return new, i + 1, converged | jnp.all(new == d)
 
-        d0 = jnp.ones(m)
-        d, _ = jax.lax.scan(step, d0, None, length=iterations)
-        z = G @ d
-        g = G.T @ (s * (jax.nn.sigmoid(z) - y)) + 2.0 * r * d
-        return d, _objective(d, G, y, s, r), _gap(d, g, r)
+        d, steps, _ = jax.lax.while_loop(
+            lambda c: (c[1] < iterations) & ~c[2], step, (jnp.ones(m), 0, False)
+        )
+        return d, _objective(d, G, y, s, r), _gap(d, gradient(d), r), steps
 
     return jax.vmap(one)(S, rho)
 
@@ -155,13 +174,14 @@ def fit_many(
     Sp = np.zeros((K, cap))
     Sp[:, :n] = S
     arrays = (jnp.asarray(a) for a in (G, yp, Sp, rhos))
-    d, loss, gap = (np.asarray(a) for a in _fit_batch(*arrays, iterations=int(iterations)))
+    d, loss, gap, steps = (np.asarray(a) for a in _fit_batch(*arrays, iterations=int(iterations)))
     out = []
     for k in range(K):
         dq, dr, dp = np.split(d[k], [nx, nx + nu])
         Q, R, P = np.diag(dq), np.diag(dr), np.diag(dp)
         w = np.concatenate([Q.ravel(), R.ravel(), P.ravel()])
         rel = float(gap[k]) / max(1.0, abs(float(loss[k])))
-        out.append(DiagonalFit(Q, R, P, w, float(loss[k]), float(gap[k]), rel,
-                               rel <= CERTIFIED_REL_GAP, float(rhos[k])))  # fmt: skip
+        certified = rel <= CERTIFIED_REL_GAP
+        out.append(DiagonalFit(Q, R, P, w, float(loss[k]), float(gap[k]), rel, certified,
+                               float(rhos[k]), int(steps[k])))  # fmt: skip
     return out

@@ -58,6 +58,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--terminal", default="dare", help="prefmpc terminal cost: dare or learned")
     parser.add_argument(
+        "--rho-rule",
+        default="scaled",
+        help="prefmpc regularization weight: scaled (rho-scale x the features' mean square) or "
+        "cv (cross-validated log-likelihood of the labels)",
+    )
+    parser.add_argument(
+        "--rho-scale", type=float, default=3e-5, help="rho / mean squared feature difference"
+    )
+    parser.add_argument(
         "--diagonal",
         action="store_true",
         help="learn diagonal Q, R, P (an option to compare; the paper learns full matrices)",
@@ -124,6 +133,8 @@ def main(args: argparse.Namespace) -> int:
                 acquisition=args.acquisition,
                 qs_x0=args.qs_x0,
                 terminal=args.terminal,
+                rho_rule=args.rho_rule,
+                rho_scale=args.rho_scale,
             ),
         )
         if args.jobs is not None and args.jobs < 1:

@@ -23,6 +23,7 @@ __all__ = [
     "PENALTIES",
     "QS_X0",
     "RECIPES",
+    "RHO_RULES",
     "TERMINALS",
     "ALConfig",
     "Problem",
@@ -35,6 +36,7 @@ RECIPES = ("paper", "prefmpc")
 ACQUISITIONS = ("ud", "bald")
 QS_X0 = ("farthest", "uniform", "uncertain")
 TERMINALS = ("dare", "learned")
+RHO_RULES = ("scaled", "cv")
 MATRICES = ("diagonal", "full")
 PENALTIES = ("ridge", "trace")
 
@@ -50,7 +52,9 @@ class ALConfig:
     "paper" (two Adam + L-BFGS-B fits, the better on the evaluation states kept) or "prefmpc"
     (one certified convex fit of ``matrices`` "diagonal" or "full" Q, R, P with the ``penalty``
     rho ||w||^2 ("ridge") or rho (tr Q + tr R + tr P) ("trace", the paper's), rho by
-    cross-validated log-likelihood over ``rho_grid`` with ``cv_folds`` folds; and a stabilizing
+    ``rho_rule``: "scaled" (``rho_scale`` times the labelled pairs' mean squared feature
+    difference, or its root for the trace penalty, so rho follows the features' units) or "cv"
+    (cross-validated log-likelihood over ``rho_grid`` with ``cv_folds`` folds); and a stabilizing
     MPC theta: Q and R normalized to mean eigenvalue 1 and floored at ``floor_labels / n`` for n
     labels (a scale-free lower bound that fades as labels accumulate), terminal cost from the
     DARE when ``terminal`` is "dare"). ``diagonal`` is the paper recipe's option.
@@ -84,6 +88,8 @@ class ALConfig:
     acquisition: str = "ud"
     qs_x0: str = "farthest"
     qs_x0_candidates: int = 8
+    rho_rule: str = "scaled"
+    rho_scale: float = 3e-5
     rho_grid: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
     cv_folds: int = 5
     ensemble: int = 16
@@ -98,6 +104,7 @@ class ALConfig:
             "acquisition": ACQUISITIONS,
             "qs_x0": QS_X0,
             "terminal": TERMINALS,
+            "rho_rule": RHO_RULES,
             "matrices": MATRICES,
             "penalty": PENALTIES,
         }
@@ -111,8 +118,8 @@ class ALConfig:
         object.__setattr__(self, "rho_grid", tuple(float(r) for r in self.rho_grid))
         if self.floor_labels < 0.0:
             raise ValueError("floor_labels must be >= 0")
-        if not self.rho_grid or min(self.rho_grid) <= 0.0:
-            raise ValueError("rho_grid needs at least one positive value")
+        if not self.rho_grid or min(self.rho_grid) <= 0.0 or not self.rho_scale > 0.0:
+            raise ValueError("rho_grid needs at least one positive value and rho_scale > 0")
         if self.cv_folds < 2 or self.ensemble < 2 or self.qs_x0_candidates < 1:
             raise ValueError("cv_folds and ensemble must be >= 2, qs_x0_candidates >= 1")
 

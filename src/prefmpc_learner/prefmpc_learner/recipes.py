@@ -7,12 +7,13 @@ candidate is chosen and what the MPC receives:
   warm started from theta^{k-1} (`PreferenceSurrogate`), both simulated on the evaluation states;
   the one with the smaller max settling time is kept (`choose_by_evaluation`). The MPC gets the
   learned (Q, R, P) as they are.
-* ``prefmpc``: one certified fit of the convex problem in (Q, R, P) (`convex_fit`), with the
-  regularization weight rho chosen by the cross-validated log-likelihood of the labels over a
-  grid; nothing but the labels decides. The MPC gets `stabilizing_theta` of the fit (normalized,
-  Q and R floored, DARE terminal cost). The fitted sigma (unnormalized: its scale is the
-  logistic's sharpness) drives the acquisition; with ``acquisition="bald"`` a bootstrap ensemble
-  of certified fits at the chosen rho is its posterior.
+* ``prefmpc``: one certified fit of the convex problem in (Q, R, P) (`diagonal_fit` or
+  `convex_fit`), with the regularization weight rho scaled to the labelled features (or chosen
+  by the cross-validated log-likelihood of the labels); nothing but the labels decides. The
+  MPC gets `stabilizing_theta` of the fit (normalized, Q and R floored, DARE terminal cost).
+  The fitted sigma (unnormalized: its scale is the logistic's sharpness) drives the
+  acquisition; with ``acquisition="bald"`` a bootstrap ensemble of certified fits at the same
+  rho is its posterior.
 """
 
 from __future__ import annotations
@@ -24,11 +25,12 @@ import numpy as np
 
 from prefmpc_learner import convex_fit, diagonal_fit
 from prefmpc_learner.convex_fit import log_likelihood
+from prefmpc_learner.diagonal_fit import diagonal_columns
 from prefmpc_learner.problem import ALConfig
 from prefmpc_mpc.stability import stabilizing_theta
 from prefmpc_mpc.theta import Theta
 
-__all__ = ["FLOOR_MIN", "Candidate", "cv_folds", "fit_paper", "fit_prefmpc"]
+__all__ = ["FLOOR_MIN", "Candidate", "cv_folds", "fit_paper", "fit_prefmpc", "scaled_rho"]
 
 FLOOR_MIN = 1e-3
 """Smallest floor of Q and R (relative to their mean eigenvalue) given to the MPC."""
@@ -90,26 +92,24 @@ def _fit_many(config: ALConfig, fT, fS, y, weights, rho, nu: int) -> list:
                                nu=nu)  # fmt: skip
 
 
-def fit_prefmpc(
-    config: ALConfig,
-    fT: np.ndarray,
-    fS: np.ndarray,
-    y: np.ndarray,
-    A: np.ndarray,
-    B: np.ndarray,
-    *,
-    rng: np.random.Generator,
-) -> Candidate:
-    """prefmpc's fit: rho by K-fold CV log-likelihood, then the certified fit on every label.
+def scaled_rho(config: ALConfig, fT: np.ndarray, fS: np.ndarray, nu: int) -> float:
+    """rho of the "scaled" rule: ``rho_scale`` x m2 (ridge) or x sqrt(m2) (trace), m2 the mean
+    squared difference of the labelled pairs' diagonal features.
 
-    Every fit of the grid (K folds and the full data, for every rho) is one batched call; rho*
-    maximizes the mean held-out log-likelihood (ties: the larger rho, the simpler model). The
-    MPC gets `stabilizing_theta` with the floor ``floor_labels / n`` (at least `FLOOR_MIN`): a
-    scale-free lower bound on Q and R that fades as labels accumulate. With
-    ``config.acquisition == "bald"`` a bootstrap ensemble (multinomial weights from ``rng``) of
-    certified fits at rho* is the posterior; otherwise ``rng`` is not used.
+    Rescaling the states' or inputs' units by a scales the features by a^2 and the minimiser by
+    1/a^2; this rho scales with it, so the fitted theta does not depend on the units.
     """
-    nu = B.shape[1]
+    nx = round(np.sqrt((fT.shape[1] - nu * nu) / 2))
+    cols = diagonal_columns(nx, nu)
+    m2 = float(np.mean((fS[:, cols] - fT[:, cols]) ** 2))
+    scale = m2 if config.penalty == "ridge" else np.sqrt(m2)
+    return config.rho_scale * max(scale, np.finfo(float).tiny)
+
+
+def _rho_by_cv(config: ALConfig, fT, fS, y, nu: int) -> tuple[float, Any, list, dict]:
+    """rho maximizing the K-fold CV log-likelihood over ``rho_grid`` (ties: the larger rho);
+    every fit of the grid (K folds and all labels, every rho) in one batched call. Returns rho,
+    the fit on every label at it, all fits, and what to report."""
     n = y.shape[0]
     grid = np.asarray(config.rho_grid, dtype=float)
     folds = cv_folds(n, config.cv_folds)
@@ -125,12 +125,49 @@ def fit_prefmpc(
             fold_fit = fits[f * grid.size + j]
             score[j] += log_likelihood(fold_fit, fT[held], fS[held], y[held], mean=False) / n
     best = max(range(grid.size), key=lambda j: (round(score[j], 12), grid[j]))
-    final = fits[len(masks) * grid.size + best]
+    return (
+        float(grid[best]),
+        fits[len(masks) * grid.size + best],
+        fits,
+        {"cv_loglik": [float(v) for v in score]},
+    )
+
+
+def fit_prefmpc(
+    config: ALConfig,
+    fT: np.ndarray,
+    fS: np.ndarray,
+    y: np.ndarray,
+    A: np.ndarray,
+    B: np.ndarray,
+    *,
+    rng: np.random.Generator,
+) -> Candidate:
+    """prefmpc's fit: the certified fit on every label at rho from ``config.rho_rule``.
+
+    "scaled" (the default, `scaled_rho`) costs one fit; "cv" fits the whole grid. Measured on
+    held-out states (README), the CV log-likelihood picks too large a rho at 20-40 labels: it
+    rewards calibrated probabilities, which a shrunken, nearly uninformative direction gives,
+    while the MPC uses only the direction of the fit. The MPC gets `stabilizing_theta` with the
+    floor ``floor_labels / n`` (at least `FLOOR_MIN`): a scale-free lower bound on Q and R that
+    fades as labels accumulate. With ``config.acquisition == "bald"`` a bootstrap ensemble
+    (multinomial weights from ``rng``) of certified fits at rho is the posterior; otherwise
+    ``rng`` is not used.
+    """
+    nu = B.shape[1]
+    n = y.shape[0]
+    if config.rho_rule == "cv":
+        rho, final, fits, report = _rho_by_cv(config, fT, fS, y, nu)
+    else:
+        rho = scaled_rho(config, fT, fS, nu)
+        fits = _fit_many(config, fT, fS, y, np.ones((1, n)), rho, nu)
+        final, report = fits[0], {}
     ensemble = None
     if config.acquisition == "bald":
         counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
-        boot = _fit_many(config, fT, fS, y, counts, grid[best], nu)
+        boot = _fit_many(config, fT, fS, y, counts, rho, nu)
         ensemble = np.stack([b.w for b in boot])
+        fits = [*fits, *boot]
     floor = max(FLOOR_MIN, config.floor_labels / n)
     theta = stabilizing_theta(A, B, final.Q, final.R, final.P, floor=floor,
                               terminal=config.terminal)  # fmt: skip
@@ -141,11 +178,12 @@ def fit_prefmpc(
         ensemble=ensemble,
         fit={
             "recipe": "prefmpc",
-            "rho": float(grid[best]),
+            "rho_rule": config.rho_rule,
+            "rho": rho,
             "floor": floor,
-            "cv_loglik": [float(s) for s in score],
+            **report,
             "rel_gap": float(final.rel_gap),
             "worst_rel_gap": max(float(f.rel_gap) for f in fits),
-            "n_fits": len(fits) + (0 if ensemble is None else len(ensemble)),
+            "n_fits": len(fits),
         },
     )

@@ -109,18 +109,22 @@ def test_ask_tell_protocol(plant):
 PREFMPC = ALConfig(**{**SMALL.__dict__, "recipe": "prefmpc", "rho_grid": (1e-3, 1e-1)})
 
 
-def test_prefmpc_recipe_is_certified_stable_and_label_only(plant):
-    a = run_direct(PREFMPC, plant)
+@pytest.mark.parametrize("rule", ["scaled", "cv"])
+def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
+    config = ALConfig(**{**PREFMPC.__dict__, "rho_rule": rule})
+    a = run_direct(config, plant)
     for name, res in a.items():
         for h in res.history:
             assert h.start == "fit"
             assert h.fit["recipe"] == "prefmpc"
+            assert h.fit["rho_rule"] == rule
             assert h.fit["worst_rel_gap"] <= 1e-6
-            assert h.fit["rho"] in PREFMPC.rho_grid
+            assert (h.fit["n_fits"] == 1) == (rule == "scaled")
+            assert (h.fit["rho"] in PREFMPC.rho_grid) == (rule == "cv")
             assert h.stability["stable"], (name, h.iteration, h.stability)
             assert h.stability["spectral_radius"] < 1.0
     # label-only: other evaluation states change what is reported, never what is learned
-    other = ALConfig(**{**PREFMPC.__dict__, "n_eval": 5})
+    other = ALConfig(**{**config.__dict__, "n_eval": 5})
     b = run_direct(other, plant)
     for name in a:
         assert [h.theta for h in a[name].history] == [h.theta for h in b[name].history]

@@ -4,7 +4,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from prefmpc_learner.diagonal_fit import diagonal_columns, fit_many
+from prefmpc_learner.diagonal_fit import ITERATIONS, diagonal_columns, fit_many
 from prefmpc_learner.surrogate import features
 from prefmpc_learner.trajectory import Trajectory
 
@@ -84,3 +84,17 @@ def test_bad_input_is_refused():
         fit_many(fT, fS, y, np.ones((1, 5)), 0.0, nu=2)
     with pytest.raises(ValueError, match="weights"):
         fit_many(fT, fS, y, -np.ones((1, 5)), 1.0, nu=2)
+
+
+@pytest.mark.parametrize("rho", [1e-6, 1e-4])
+def test_small_rho_stops_early_at_a_certified_point(rho):
+    """The default rule's rho is small (separable labels drive d far from the start): the fit
+    stops on its certificate well before the step budget, at the minimiser to 1e-8."""
+    fT, fS, y = _pairs(40, seed=2)
+    fit = fit_many(fT, fS, y, np.ones((1, 40)), rho, nu=2)[0]
+    assert fit.converged
+    assert fit.steps < ITERATIONS
+    longer = fit_many(fT, fS, y, np.ones((1, 40)), rho, nu=2, iterations=4 * ITERATIONS)[0]
+    scale = max(1.0, np.abs(longer.w).max())
+    np.testing.assert_allclose(fit.w, longer.w, atol=1e-8 * scale)
+    assert np.sqrt(fit.gap / rho) <= 1e-8 * scale  # the certified distance to the minimiser
