@@ -24,10 +24,11 @@ Documented choices:
   states are simulated for the record only.
 - Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs
   ("farthest"), uniformly in X0 ("uniform"), or ("uncertain") the (state, opponent) of largest
-  acquisition among ``qs_x0_candidates`` uniform states and every controller of C^{k-1} but
-  theta^{k-1}. Otherwise the opponent is drawn uniformly from C^{k-1} minus theta^{k-1} (a pair
-  of identical trajectories carries no information); the pair is (T_i opponent, T_j MPC
-  theta^{k-1}); the kept theta^k joins the controller pool.
+  expected information gain under the bootstrap posterior among ``qs_x0_candidates`` uniform
+  states and every controller of C^{k-1} but theta^{k-1}. Otherwise the opponent is drawn
+  uniformly from C^{k-1} minus theta^{k-1} (a pair of identical trajectories carries no
+  information); the pair is (T_i opponent, T_j MPC theta^{k-1}); the kept theta^k joins the
+  controller pool.
 - "full" labels D^0 and the whole pool and is learned like iteration 0 and 1 of the others:
   paper, a random start and a warm start from D^0's theta^0, the better on the evaluation
   states kept; prefmpc, one certified fit (history entry 0 only).
@@ -65,6 +66,21 @@ from prefmpc_mpc.theta import Theta
 
 __all__ = ["ALLoop"]
 
+POSTERIOR_KEY = 0xB007
+"""Spawn key of the bootstrap's stream under the loop's seed sequence."""
+
+
+def _posterior_stream(rng: np.random.Generator) -> np.random.Generator:
+    """The bootstrap's own generator: a child of ``rng``'s seed sequence at `POSTERIOR_KEY`,
+    built as `SeedSequence.spawn` builds children but without counting one (the sequence may be
+    shared by several loops). Neither ``rng`` nor its sequence changes, so random sampling picks
+    the same pairs whatever the acquisition."""
+    seq = rng.bit_generator.seed_seq
+    child = np.random.SeedSequence(
+        seq.entropy, spawn_key=(*seq.spawn_key, POSTERIOR_KEY), pool_size=seq.pool_size
+    )
+    return np.random.default_rng(child)
+
 
 class ALLoop:
     """One AL run of ``strategy`` ("random", "pool", "qs", "full") on a `Problem` (ask/tell).
@@ -73,7 +89,8 @@ class ALLoop:
         problem: shared data (`prefmpc_learner.problem.make_problem`).
         strategy: one of `STRATEGIES`.
         config: sizes, recipe and training settings (``iterations``, ``n_k``, ``diversity``...).
-        rng: this loop's generator (random picks, QS states, initializations, bootstrap).
+        rng: this loop's generator (random picks, QS states, initializations; the bootstrap
+            draws from a child stream of it).
         name: prefix of this loop's identifiers (default: the strategy name).
     """
 
@@ -92,6 +109,7 @@ class ALLoop:
         self.config = config
         self.name = name or strategy
         self._rng = rng
+        self._posterior_rng = _posterior_stream(rng)
         self.controllers: dict[str, Theta] = dict(problem.controllers)  # C^k
         self.states: dict[str, np.ndarray] = dict(problem.states)
         self.pairs: list[tuple[TrajKey, TrajKey]] = []
@@ -206,7 +224,12 @@ class ALLoop:
         fT, fS, y = self._dataset()
         cfg, problem = self.config, self.problem
         if cfg.recipe == "prefmpc":
-            return {"fit": fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._rng)}
+            posterior = (self.strategy == "pool" and cfg.acquisition == "bald") or (
+                self.strategy == "qs" and cfg.qs_x0 == "uncertain"
+            )
+            fit = fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._posterior_rng,
+                              posterior=posterior)  # fmt: skip
+            return {"fit": fit}
         out = {"random": fit_paper(cfg, fT, fS, y, problem.nu, warm=None, rng=self._rng)}
         if self._current is not None:
             out["warm"] = fit_paper(cfg, fT, fS, y, problem.nu, warm=self._current.params,
@@ -267,12 +290,10 @@ class ALLoop:
 
     def _z(self, pairs: list[tuple[TrajKey, TrajKey]]) -> np.ndarray:
         """z = sigma(T2) - sigma(T1) of ``pairs``: (nc,) under the fit, (E, nc) under the
-        ensemble when the acquisition is BALD."""
+        ensemble when the fit has one (BALD pool scores, uncertain QS states)."""
         model = self._current
         G = np.stack([self._feats[b] - self._feats[a] for a, b in pairs])
-        if self.config.acquisition == "bald" and model.ensemble is not None:
-            return model.ensemble @ G.T
-        return G @ model.weights
+        return G @ model.weights if model.ensemble is None else model.ensemble @ G.T
 
     def _select(self, k: int, pool_ids: list[int]) -> list[int]:
         cfg = self.config
@@ -281,15 +302,14 @@ class ALLoop:
         elif cfg.acquisition == "bald":
             info = bald(self._z([self.pairs[i] for i in pool_ids]))
             picks = np.argsort(-info, kind="stable")[: cfg.n_k]
-        else:
+        else:  # "ud", or "margin": U x D^k with D^k = 1
             index, D = self._pool_geometry()
             rows = lambda ids: np.array(  # noqa: E731
                 [[index[self.pairs[i][0]], index[self.pairs[i][1]]] for i in ids], dtype=int
             ).reshape(-1, 2)
             z = self._z([self.pairs[i] for i in pool_ids])
-            picks = select_pool(
-                z, D, rows(pool_ids), rows(sorted(self.labels)), cfg.n_k, cfg.diversity
-            )
+            variant = cfg.diversity if cfg.acquisition == "ud" else "1"
+            picks = select_pool(z, D, rows(pool_ids), rows(sorted(self.labels)), cfg.n_k, variant)
         chosen = [pool_ids[int(j)] for j in picks]
         for i in chosen:
             pool_ids.remove(i)
@@ -310,9 +330,7 @@ class ALLoop:
             self.states.update({s: x for s, x in zip(sids, xs, strict=True)})
             yield from self._simulate([(c, s) for s in sids for c in (*choices, current)])
             pairs = [((c, s), (current, s)) for s in sids for c in choices]
-            z = self._z(pairs)
-            score = bald(z) if z.ndim == 2 else -np.abs(z)
-            self._new_ids = self._add_pairs([pairs[int(np.argmax(score))]])
+            self._new_ids = self._add_pairs([pairs[int(np.argmax(bald(self._z(pairs))))]])
             return
         if cfg.qs_x0 == "uniform":
             x0 = problem.x0_min + self._rng.random(problem.nx) * (problem.x0_max - problem.x0_min)

@@ -49,12 +49,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="Bradley-Terry noise: P(first preferred) = sigmoid(beta * settling-time difference)",
     )
     parser.add_argument(
-        "--acquisition", default="ud", help="pool score: ud (U x D^k) or bald (prefmpc only)"
+        "--acquisition",
+        default="auto",
+        help="prefmpc's pool score: auto (margin), ud (U x D^k), margin (U alone) or bald",
     )
     parser.add_argument(
         "--qs-x0",
-        default="farthest",
-        help="query-synthesis state: farthest (eq:greedy_dist), uniform, uncertain (prefmpc)",
+        default="auto",
+        help="prefmpc's query-synthesis state: auto (uncertain), farthest (eq:greedy_dist), "
+        "uniform or uncertain (by expected information gain)",
     )
     parser.add_argument("--terminal", default="dare", help="prefmpc terminal cost: dare or learned")
     parser.add_argument(

@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 
 from prefmpc_learner.distances import DIVERSITY_VARIANTS
 from prefmpc_learner.experiment_output import jsonable
-from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPES, ALConfig
+from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPE_DEFAULTS, RECIPES, ALConfig
 from prefmpc_learner.strategies import STRATEGIES
 
 __all__ = [
@@ -80,7 +80,7 @@ class Run(NamedTuple):
     def al(self, base: ALConfig) -> ALConfig:
         """``base`` for this run; the paper's runs keep the paper's acquisition and QS state
         (the options of ``base`` are prefmpc's)."""
-        paper = {"acquisition": "ud", "qs_x0": "farthest"} if self.recipe == "paper" else {}
+        paper = RECIPE_DEFAULTS["paper"] if self.recipe == "paper" else {}
         return dataclasses.replace(base, recipe=self.recipe, diversity=self.diversity, **paper)
 
 

@@ -124,9 +124,9 @@ class LearnerNode(GraphNode):
             n_steps=p("n_steps", 30, _int("steps of every episode", 1)).value,
             recipe=p("recipe", ALConfig.recipe, text(f"how theta is learned: {RECIPES}")).value,
             acquisition=p(
-                "acquisition", ALConfig.acquisition, text(f"pool score: {ACQUISITIONS}")
+                "acquisition", ALConfig.acquisition, text(f"pool score: auto or {ACQUISITIONS}")
             ).value,
-            qs_x0=p("qs_x0", ALConfig.qs_x0, text(f"query-synthesis state: {QS_X0}")).value,
+            qs_x0=p("qs_x0", ALConfig.qs_x0, text(f"query-synthesis state: auto or {QS_X0}")).value,
             strategies=(self.strategy,),
         )
         model = p("model", DEFAULT_PLANT, text("plant model (for X0 and C)")).value

@@ -19,10 +19,12 @@ from prefmpc_mpc.theta import Theta
 
 __all__ = [
     "ACQUISITIONS",
+    "AUTO",
     "MATRICES",
     "PENALTIES",
     "QS_X0",
     "RECIPES",
+    "RECIPE_DEFAULTS",
     "RHO_RULES",
     "TERMINALS",
     "ALConfig",
@@ -33,8 +35,14 @@ __all__ = [
 ]
 
 RECIPES = ("paper", "prefmpc")
-ACQUISITIONS = ("ud", "bald")
+ACQUISITIONS = ("ud", "margin", "bald")
 QS_X0 = ("farthest", "uniform", "uncertain")
+AUTO = "auto"
+"""``acquisition`` / ``qs_x0`` value meaning: the recipe's own (`RECIPE_DEFAULTS`)."""
+RECIPE_DEFAULTS = {
+    "paper": {"acquisition": "ud", "qs_x0": "farthest"},
+    "prefmpc": {"acquisition": "margin", "qs_x0": "uncertain"},
+}
 TERMINALS = ("dare", "learned")
 RHO_RULES = ("scaled", "cv")
 MATRICES = ("diagonal", "full")
@@ -58,11 +66,13 @@ class ALConfig:
     MPC theta: Q and R normalized to mean eigenvalue 1 and floored at ``floor_labels / n`` for n
     labels (a scale-free lower bound that fades as labels accumulate), terminal cost from the
     DARE when ``terminal`` is "dare"). ``diagonal`` is the paper recipe's option.
-    ``acquisition`` is the pool score: "ud" (the paper's U x D^k) or "bald" (expected
-    information gain under a bootstrap ensemble of ``ensemble`` fits, prefmpc recipe only).
-    ``qs_x0``: how query synthesis picks its state: "farthest" (eq:greedy_dist), "uniform" (the
-    ablation) or "uncertain" (the state and opponent of largest acquisition among
-    ``qs_x0_candidates`` uniform states, prefmpc only).
+    ``acquisition`` is the pool score: "ud" (the paper's U x D^k, D^k by ``diversity``),
+    "margin" (U alone: the pair the fit is least sure of) or "bald" (expected information gain
+    under a bootstrap ensemble of ``ensemble`` fits, prefmpc recipe only). ``qs_x0``: how query
+    synthesis picks its state: "farthest" (eq:greedy_dist), "uniform" (the ablation) or
+    "uncertain" (the state and opponent of largest expected information gain under the
+    bootstrap ensemble, among ``qs_x0_candidates`` uniform states; prefmpc only). Both default
+    to "auto", the recipe's own (`RECIPE_DEFAULTS`; prefmpc's measured best, see the README).
     """
 
     n_controllers: int = 10
@@ -85,8 +95,8 @@ class ALConfig:
     lr: float = 1e-3
     lbfgs_maxiter: int = 500
     recipe: str = "prefmpc"
-    acquisition: str = "ud"
-    qs_x0: str = "farthest"
+    acquisition: str = AUTO
+    qs_x0: str = AUTO
     qs_x0_candidates: int = 8
     rho_rule: str = "scaled"
     rho_scale: float = 3e-5
@@ -99,6 +109,9 @@ class ALConfig:
     penalty: str = "ridge"
 
     def __post_init__(self) -> None:
+        for name in ("acquisition", "qs_x0"):
+            if getattr(self, name) == AUTO and self.recipe in RECIPE_DEFAULTS:
+                object.__setattr__(self, name, RECIPE_DEFAULTS[self.recipe][name])
         choices = {
             "recipe": RECIPES,
             "acquisition": ACQUISITIONS,

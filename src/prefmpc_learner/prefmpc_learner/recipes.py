@@ -12,8 +12,8 @@ candidate is chosen and what the MPC receives:
   by the cross-validated log-likelihood of the labels); nothing but the labels decides. The
   MPC gets `stabilizing_theta` of the fit (normalized, Q and R floored, DARE terminal cost).
   The fitted sigma (unnormalized: its scale is the logistic's sharpness) drives the
-  acquisition; with ``acquisition="bald"`` a bootstrap ensemble of certified fits at the same
-  rho is its posterior.
+  acquisition; where it needs a posterior (BALD pool scores, uncertain QS states) a bootstrap
+  ensemble of certified fits at the same rho is it.
 """
 
 from __future__ import annotations
@@ -142,6 +142,7 @@ def fit_prefmpc(
     B: np.ndarray,
     *,
     rng: np.random.Generator,
+    posterior: bool = False,
 ) -> Candidate:
     """prefmpc's fit: the certified fit on every label at rho from ``config.rho_rule``.
 
@@ -150,9 +151,9 @@ def fit_prefmpc(
     rewards calibrated probabilities, which a shrunken, nearly uninformative direction gives,
     while the MPC uses only the direction of the fit. The MPC gets `stabilizing_theta` with the
     floor ``floor_labels / n`` (at least `FLOOR_MIN`): a scale-free lower bound on Q and R that
-    fades as labels accumulate. With ``config.acquisition == "bald"`` a bootstrap ensemble
-    (multinomial weights from ``rng``) of certified fits at rho is the posterior; otherwise
-    ``rng`` is not used.
+    fades as labels accumulate. With ``posterior`` a bootstrap ensemble (``config.ensemble``
+    multinomial reweightings from ``rng``) of certified fits at rho is the posterior (BALD);
+    otherwise ``rng`` is not used.
     """
     nu = B.shape[1]
     n = y.shape[0]
@@ -163,7 +164,7 @@ def fit_prefmpc(
         fits = _fit_many(config, fT, fS, y, np.ones((1, n)), rho, nu)
         final, report = fits[0], {}
     ensemble = None
-    if config.acquisition == "bald":
+    if posterior:
         counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
         boot = _fit_many(config, fT, fS, y, counts, rho, nu)
         ensemble = np.stack([b.w for b in boot])
