@@ -72,8 +72,8 @@ def pingpong_rate(seconds: float, executor: str = "single", lean: bool = False) 
     from std_msgs.msg import Float64MultiArray
 
     from prefmpc_bringup.graph_run import make_executor
-    from prefmpc_plant.graph import STREAM_QOS
-    from prefmpc_plant.graph_node import GraphNode
+    from prefmpc_common.node import GraphNode
+    from prefmpc_common.qos import STREAM_QOS
 
     context = Context()
     rclpy.init(context=context)

@@ -24,11 +24,10 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from prefmpc_common import names, qos
 from prefmpc_msgs.msg import PendingSet, Trajectory
 from prefmpc_msgs.srv import Answer, Compare
-from prefmpc_plant import graph
-from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.plant_node import make_plant
+from prefmpc_plant.model import DEFAULT_PLANT, make_plant
 
 TARGET = 0.3
 PLANT = make_plant(DEFAULT_PLANT, 0.0)
@@ -57,11 +56,9 @@ class Bench(Node):
 
     def __init__(self, context: Context, queries: int) -> None:
         super().__init__("bench_human", context=context)
-        self.compare = self.create_client(Compare, graph.COMPARE_SERVICE)
-        self.answer = self.create_client(Answer, graph.ANSWER_SERVICE)
-        self.create_subscription(
-            PendingSet, graph.PENDING_TOPIC, self.on_pending, graph.PENDING_QOS
-        )
+        self.compare = self.create_client(Compare, names.COMPARE_SERVICE)
+        self.answer = self.create_client(Answer, names.ANSWER_SERVICE)
+        self.create_subscription(PendingSet, names.PENDING_TOPIC, self.on_pending, qos.PENDING_QOS)
         self.queries, self.asked, self.labels = queries, 0, 0
         self.answered: set[str] = set()
         self.sent_at: float | None = None

@@ -14,22 +14,15 @@ from rosbags.highlevel import AnyReader
 
 from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
 from prefmpc_bringup.typestore import rosbags_type
+from prefmpc_common import names
 from prefmpc_learner.direct import run_direct
 from prefmpc_learner.problem import ALConfig
 from prefmpc_plant.model import oscillating_masses
 
 SIZES = {"iterations": 2, "n_pool": 12, "n_initial": 5, "n_eval": 3, "n_controllers": 4}
-GRAPH_TOPICS = {
-    "/plant/state",
-    "/plant/episode",
-    "/mpc/control",
-    "/mpc/theta",
-    "/mpc/theta_status",
-    "/learner/status",
-    "/plant/status",
-    "/clock",
-    "/plant/reset/_service_event",
-    "/prefmpc/compare/_service_event",
+GRAPH_TOPICS = set(names.RECORDED_TOPICS) - {
+    names.PENDING_TOPIC,  # the human node's
+    names.service_events(names.ANSWER_SERVICE),
 }
 
 
@@ -87,6 +80,21 @@ def test_every_recipe_and_strategy_through_the_graph_equals_the_direct_simulatio
     assert all(h["stability"]["spectral_radius"] >= 0.0 for h in summary["history"])
 
 
+def test_a_shared_value_reaches_every_node_and_the_summary_records_what_each_used(tmp_path):
+    shared = {"horizon": 20, "eps": 0.1}
+    run = settings(tmp_path, "random")
+    run.overrides["/**"] = shared  # as `prefmpc run --horizon 20 --eps 0.1` gives them
+    summary = run_in_process(run, lambda status: None)
+    assert_same_run(summary, direct("random", **shared))  # the MPC's N, the oracle's eps
+    assert (summary["config"]["horizon"], summary["config"]["eps"]) == (20, 0.1)
+    used = summary["parameters"]
+    assert (used["mpc"]["horizon"], used["oracle"]["eps"], used["learner"]["horizon"]) == (
+        20, 0.1, 20
+    )  # fmt: skip
+    assert used["plant"]["n_steps"] == used["learner"]["n_steps"] == 30
+    assert json.loads((tmp_path / "summary.json").read_text())["parameters"] == used
+
+
 def test_graph_in_separate_processes_completes_the_same_run(tmp_path, pool_run):
     statuses = []
     summary = run_in_processes(settings(tmp_path, "pool"), statuses.append)
@@ -96,6 +104,8 @@ def test_graph_in_separate_processes_completes_the_same_run(tmp_path, pool_run):
     assert (tmp_path / "bag" / "metadata.yaml").is_file()
     labels = [json.loads(line) for line in (tmp_path / "labels.jsonl").read_text().splitlines()]
     assert len(labels) == summary["metrics"]["n_labels"]
+    assert set(summary["parameters"]) == {"plant", "mpc", "oracle", "recorder", "learner"}
+    assert summary["parameters"]["mpc"]["horizon"] == ALConfig.horizon
 
 
 def read_bag(folder):

@@ -10,10 +10,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
+from prefmpc_common import names
 from prefmpc_learner.learner_node import LearnerNode
 from prefmpc_mpc.mpc_node import MPCNode
 from prefmpc_msgs.srv import Compare
-from prefmpc_plant import graph
 from prefmpc_plant.plant_node import PlantNode
 from ros_helpers import spin_until
 
@@ -26,7 +26,7 @@ class ForgetfulLabeller(Node):
         self.seen: Counter[str] = Counter()
         # Reentrant: a request awaiting forever must not hold back the next one.
         self.create_service(
-            Compare, graph.COMPARE_SERVICE, self.on_compare, callback_group=ReentrantCallbackGroup()
+            Compare, names.COMPARE_SERVICE, self.on_compare, callback_group=ReentrantCallbackGroup()
         )
 
     async def on_compare(self, request, response):

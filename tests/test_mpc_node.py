@@ -7,12 +7,12 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 
+from prefmpc_common import names, qos
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.mpc import MPC
 from prefmpc_mpc.mpc_node import MPCNode
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
-from prefmpc_plant import graph
 from prefmpc_plant.model import oscillating_masses
 from ros_helpers import spin_until
 
@@ -29,15 +29,13 @@ class Probe:
         self.controls: list[Control] = []
         self.acks: list[DiagnosticStatus] = []
         self.node.create_subscription(
-            Control, graph.CONTROL_TOPIC, self.controls.append, graph.STREAM_QOS
+            Control, names.CONTROL_TOPIC, self.controls.append, qos.STREAM_QOS
         )
         self.node.create_subscription(
-            DiagnosticStatus, graph.THETA_STATUS_TOPIC, self.acks.append, graph.LATCHED_QOS
+            DiagnosticStatus, names.THETA_STATUS_TOPIC, self.acks.append, qos.LATCHED_QOS
         )
-        self.theta = self.node.create_publisher(
-            ObjectiveParams, graph.THETA_TOPIC, graph.LATCHED_QOS
-        )
-        self.state = self.node.create_publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
+        self.theta = self.node.create_publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
+        self.state = self.node.create_publisher(PlantState, names.STATE_TOPIC, qos.STREAM_QOS)
 
     def control_for(self, executor, episode_id, step, x=X, horizon=30) -> Control:
         spin_until(executor, lambda: self.state.get_subscription_count() > 0)

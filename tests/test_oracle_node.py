@@ -7,11 +7,11 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
+from prefmpc_common import names
 from prefmpc_learner.messages import trajectory_message
 from prefmpc_learner.oracle_node import OracleNode
 from prefmpc_learner.trajectory import Trajectory
 from prefmpc_msgs.srv import Compare
-from prefmpc_plant import graph
 from ros_helpers import spin_until
 
 N = 5
@@ -30,7 +30,7 @@ def trajectory(settle_at: int, u_max: float) -> Trajectory:
 def ask(context, executor, first, second, query_id="q1") -> Compare.Response:
     node = rclpy.create_node("asker", context=context)
     executor.add_node(node)
-    client = node.create_client(Compare, graph.COMPARE_SERVICE)
+    client = node.create_client(Compare, names.COMPARE_SERVICE)
     spin_until(executor, client.service_is_ready)
     future = client.call_async(Compare.Request(query_id=query_id, first=first, second=second))
     spin_until(executor, future.done)

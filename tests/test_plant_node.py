@@ -9,9 +9,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
+from prefmpc_common import names, qos
 from prefmpc_msgs.msg import Control, Episode, PlantState
 from prefmpc_msgs.srv import ResetEpisode
-from prefmpc_plant import graph
 from prefmpc_plant.model import oscillating_masses
 from prefmpc_plant.plant_node import PlantNode
 from ros_helpers import spin_until
@@ -30,17 +30,17 @@ class Probe:
         self.status: list[DiagnosticStatus] = []
         self.episodes: list[Episode] = []
         self.node.create_subscription(
-            Episode, graph.EPISODE_TOPIC, self.episodes.append, graph.STREAM_QOS
+            Episode, names.EPISODE_TOPIC, self.episodes.append, qos.STREAM_QOS
         )
         self.node.create_subscription(
-            PlantState, graph.STATE_TOPIC, self.states.append, graph.STREAM_QOS
+            PlantState, names.STATE_TOPIC, self.states.append, qos.STREAM_QOS
         )
-        self.node.create_subscription(Clock, graph.CLOCK_TOPIC, self.clock.append, graph.STREAM_QOS)
+        self.node.create_subscription(Clock, names.CLOCK_TOPIC, self.clock.append, qos.STREAM_QOS)
         self.node.create_subscription(
-            DiagnosticStatus, graph.PLANT_STATUS_TOPIC, self.status.append, graph.STREAM_QOS
+            DiagnosticStatus, names.PLANT_STATUS_TOPIC, self.status.append, qos.STREAM_QOS
         )
-        self.control = self.node.create_publisher(Control, graph.CONTROL_TOPIC, graph.STREAM_QOS)
-        self.reset = self.node.create_client(ResetEpisode, graph.RESET_SERVICE)
+        self.control = self.node.create_publisher(Control, names.CONTROL_TOPIC, qos.STREAM_QOS)
+        self.reset = self.node.create_client(ResetEpisode, names.RESET_SERVICE)
 
     def call_reset(self, executor, **fields) -> ResetEpisode.Response:
         spin_until(executor, self.reset.service_is_ready)
@@ -65,7 +65,7 @@ def test_reset_refuses_bad_initial_states_with_a_reason_and_keeps_running(ros_co
 
 
 def test_lockstep_steps_once_per_control_and_publishes_clock(ros_context, executor):
-    plant = PlantNode(context=ros_context, parameter_overrides=[Parameter("horizon", value=3)])
+    plant = PlantNode(context=ros_context, parameter_overrides=[Parameter("n_steps", value=3)])
     executor.add_node(plant)
     probe = Probe(ros_context, executor)
     assert probe.call_reset(executor, episode_id=4, x0=X0, purpose="pool c0_1 s3").accepted
@@ -98,7 +98,7 @@ def test_lockstep_steps_once_per_control_and_publishes_clock(ros_context, execut
 
 def test_realtime_holds_the_input_and_counts_missed_controls(ros_context, executor):
     overrides = [Parameter("mode", value="realtime"), Parameter("ts", value=0.05)]
-    overrides.append(Parameter("horizon", value=4))
+    overrides.append(Parameter("n_steps", value=4))
     executor.add_node(PlantNode(context=ros_context, parameter_overrides=overrides))
     probe = Probe(ros_context, executor)
     assert probe.call_reset(executor, episode_id=1, x0=X0).accepted

@@ -11,22 +11,57 @@ def parse(*argv: str):
     return build_parser().parse_args(["run", *argv])
 
 
-def test_flags_become_node_parameters():
+def test_only_the_flags_given_become_node_parameters():
     from prefmpc_bringup.run_cli import overrides
 
     args = parse("--strategy", "qs", "--pool-size", "12", "--set", "oracle.flip_prob=0.25",
-                 "--set", "learner.diversity=Dp")  # fmt: skip
+                 "--set", "learner.diversity=Dp", "--rho-grid", "0.1,1")  # fmt: skip
     assert overrides(args) == {
-        "learner": {"strategy": "qs", "iterations": 20, "seed": 0, "n_pool": 12, "diversity": "Dp"},
+        "learner": {"strategy": "qs", "n_pool": 12, "diversity": "Dp", "rho_grid": [0.1, 1.0]},
         "oracle": {"flip_prob": 0.25},
     }
+    assert overrides(parse()) == {}  # graph.yaml's (or --params') values stay in force
+
+
+def test_a_shared_value_is_set_for_every_node_and_never_for_one():
+    from prefmpc_bringup.run_cli import overrides
+
+    assert overrides(parse("--horizon", "20", "--set", "eps=0.1")) == {
+        "/**": {"horizon": 20, "eps": 0.1}
+    }
+    with pytest.raises(SystemExit, match=r"horizon is shared by every node.*--set horizon="):
+        overrides(parse("--set", "mpc.horizon=20"))
+
+
+def test_the_plants_old_horizon_parameter_is_refused_with_its_new_name(tmp_path):
+    from prefmpc_bringup.run_cli import overrides
+
+    with pytest.raises(SystemExit, match=r"plant\.horizon: .*now 'n_steps'"):
+        overrides(parse("--set", "plant.horizon=40"))
+    old = tmp_path / "old.yaml"
+    old.write_text("plant:\n  ros__parameters:\n    horizon: 40\n")
+    with pytest.raises(SystemExit, match=r"now 'n_steps'"):
+        overrides(parse("--params", str(old)))
+
+
+def test_every_alconfig_field_is_a_flag_and_a_described_parameter():
+    import dataclasses
+
+    from prefmpc_learner.al_settings import AL_SETTINGS, DESCRIPTIONS
+    from prefmpc_learner.problem import ALConfig
+
+    names = {f.name for f in dataclasses.fields(ALConfig)} - {"strategies"}
+    assert {s.name for s in AL_SETTINGS} == names
+    assert names <= set(DESCRIPTIONS), "describe the new fields in al_settings.DESCRIPTIONS"
+    args = parse(*(f"--{s.name.replace('_', '-')}" for s in AL_SETTINGS if s.kind is bool))
+    assert all(getattr(args, s.name) is True for s in AL_SETTINGS if s.kind is bool)
 
 
 def test_a_malformed_set_is_refused():
     from prefmpc_bringup.run_cli import overrides
 
     with pytest.raises(SystemExit, match=r"NODE\.PARAM=VALUE"):
-        overrides(parse("--set", "flip_prob=0.25"))
+        overrides(parse("--set", "oracle.flip_prob"))
 
 
 def test_a_non_empty_results_folder_is_refused(tmp_path, capsys):

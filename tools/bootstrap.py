@@ -34,6 +34,7 @@ VENV_PYTHON = VENV / "bin" / "python"
 MSGS = ROOT / "src" / "prefmpc_msgs"
 MSGS_BUILD = ROOT / "ros2_ws" / "build" / "venv" / "prefmpc_msgs"
 PYTHON_PACKAGES = (
+    "prefmpc_common",
     "prefmpc_plant",
     "prefmpc_mpc",
     "prefmpc_learner",

@@ -21,12 +21,11 @@ from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from prefmpc_common import names, qos
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Control, PlantState, Trajectory
-from prefmpc_plant import graph
-from prefmpc_plant.episode import MAX_HORIZON
-from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.plant_node import make_plant
+from prefmpc_plant.episode import MAX_STEPS
+from prefmpc_plant.model import DEFAULT_PLANT, make_plant
 
 PLANT = make_plant(DEFAULT_PLANT, 0.0)
 NX, NU = PLANT.nx, PLANT.nu
@@ -173,7 +172,7 @@ def trajectories(draw) -> Trajectory:
         if what in ("nx", "nu", "steps"):
             setattr(msg, what, draw(uint32s(getattr(msg, what))))
         elif what == "huge":  # sizes that claim more than an episode may have
-            msg.steps = MAX_HORIZON + 1
+            msg.steps = MAX_STEPS + 1
         elif what == "long":
             msg.controller = "c" * draw(st.sampled_from([0, 300, 100_000]))
         else:
@@ -185,7 +184,7 @@ def trajectories(draw) -> Trajectory:
 def is_valid_trajectory(msg: Trajectory) -> bool:
     """The test's own check of a Trajectory (independent of the nodes' code)."""
     nx, nu, steps = msg.nx, msg.nu, msg.steps
-    if nx != NX or nu != NU or not 1 <= steps <= MAX_HORIZON:
+    if nx != NX or nu != NU or not 1 <= steps <= MAX_STEPS:
         return False
     if (len(msg.x), len(msg.u), len(msg.x0)) != ((steps + 1) * nx, steps * nu, nx):
         return False
@@ -226,10 +225,10 @@ class Probe:
         self.plant_status: list[DiagnosticStatus] = []
         self.states: list[PlantState] = []
         sub = self.node.create_subscription
-        sub(Control, graph.CONTROL_TOPIC, self.controls.append, graph.STREAM_QOS)
-        sub(DiagnosticStatus, graph.THETA_STATUS_TOPIC, self.theta_acks.append, graph.LATCHED_QOS)
-        sub(DiagnosticStatus, graph.PLANT_STATUS_TOPIC, self.plant_status.append, graph.STREAM_QOS)
-        sub(PlantState, graph.STATE_TOPIC, self.states.append, graph.STREAM_QOS)
+        sub(Control, names.CONTROL_TOPIC, self.controls.append, qos.STREAM_QOS)
+        sub(DiagnosticStatus, names.THETA_STATUS_TOPIC, self.theta_acks.append, qos.LATCHED_QOS)
+        sub(DiagnosticStatus, names.PLANT_STATUS_TOPIC, self.plant_status.append, qos.STREAM_QOS)
+        sub(PlantState, names.STATE_TOPIC, self.states.append, qos.STREAM_QOS)
 
     def publisher(self, msg_type, topic: str, qos):
         pub = self.node.create_publisher(msg_type, topic, qos)

@@ -192,19 +192,18 @@ class ScriptedPerson:
     def __init__(self, context) -> None:
         import rclpy
 
+        from prefmpc_common import names, qos
         from prefmpc_learner.metrics import EPS
         from prefmpc_learner.preference import PreferenceFunction
         from prefmpc_msgs.msg import PendingSet
         from prefmpc_msgs.srv import Answer
-        from prefmpc_plant import graph
-        from prefmpc_plant.model import DEFAULT_PLANT
-        from prefmpc_plant.plant_node import make_plant
+        from prefmpc_plant.model import DEFAULT_PLANT, make_plant
 
         self.node = rclpy.create_node("scripted_person", context=context)
         self.prefer = PreferenceFunction(make_plant(DEFAULT_PLANT, 0.0).C, EPS)
-        self.answer = self.node.create_client(Answer, graph.ANSWER_SERVICE)
+        self.answer = self.node.create_client(Answer, names.ANSWER_SERVICE)
         self.node.create_subscription(
-            PendingSet, graph.PENDING_TOPIC, self.on_pending, graph.PENDING_QOS
+            PendingSet, names.PENDING_TOPIC, self.on_pending, qos.PENDING_QOS
         )
         self.taken: set[str] = set()  # answers the node stored
         self.in_flight: dict[str, float] = {}  # query id -> when it was answered

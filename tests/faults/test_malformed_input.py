@@ -41,6 +41,7 @@ from fault_helpers import (
     valid_trajectory,
     wait_for,
 )
+from prefmpc_common import names, qos
 from prefmpc_human.human_node import HumanNode
 from prefmpc_learner.learner_node import LearnerNode
 from prefmpc_learner.oracle_node import OracleNode
@@ -48,8 +49,7 @@ from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.mpc_node import MPCNode
 from prefmpc_msgs.msg import Control, Episode, LearnerStatus, ObjectiveParams, PlantState
 from prefmpc_msgs.srv import Answer, Compare, ResetEpisode
-from prefmpc_plant import graph
-from prefmpc_plant.episode import MAX_HORIZON
+from prefmpc_plant.episode import MAX_STEPS
 from prefmpc_plant.plant_node import PlantNode
 
 
@@ -70,10 +70,10 @@ def test_mpc_refuses_every_malformed_state_and_never_sends_a_bad_control(
 ):
     mpc = MPCNode(context=ros_context)
     executor.add_node(mpc)
-    theta_pub = probe.publisher(ObjectiveParams, graph.THETA_TOPIC, graph.LATCHED_QOS)
+    theta_pub = probe.publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
     theta_pub.publish(theta_message(THETA, 1))
     assert wait_for(executor, lambda: probe.theta_acks)
-    state_pub = probe.publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
+    state_pub = probe.publisher(PlantState, names.STATE_TOPIC, qos.STREAM_QOS)
     episode = iter(range(1, 10**6))
 
     @settings(max_examples=80)
@@ -147,8 +147,8 @@ def _theta_is_usable(nx, nu, q, r, p) -> bool:
 def test_mpc_answers_every_theta_accepted_or_rejected_with_a_reason(ros_context, executor, probe):
     mpc = MPCNode(context=ros_context)
     executor.add_node(mpc)
-    theta_pub = probe.publisher(ObjectiveParams, graph.THETA_TOPIC, graph.LATCHED_QOS)
-    state_pub = probe.publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
+    theta_pub = probe.publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
+    state_pub = probe.publisher(PlantState, names.STATE_TOPIC, qos.STREAM_QOS)
     counter = iter(range(1, 10**6))
 
     @settings(max_examples=80)
@@ -194,14 +194,14 @@ def test_plant_refuses_every_malformed_control_and_reset_with_a_reason(
     def new_episode() -> int:
         reply = probe.call(
             ResetEpisode,
-            graph.RESET_SERVICE,
-            ResetEpisode.Request(episode_id=next(episode_ids), x0=X0, horizon=MAX_HORIZON),
+            names.RESET_SERVICE,
+            ResetEpisode.Request(episode_id=next(episode_ids), x0=X0, horizon=MAX_STEPS),
         )
         assert reply.accepted, reply.reason
         return reply.initial.episode_id
 
     new_episode()
-    control_pub = probe.publisher(Control, graph.CONTROL_TOPIC, graph.STREAM_QOS)
+    control_pub = probe.publisher(Control, names.CONTROL_TOPIC, qos.STREAM_QOS)
 
     @settings(max_examples=80)
     @given(
@@ -245,7 +245,7 @@ def test_plant_refuses_every_malformed_control_and_reset_with_a_reason(
     @given(
         arrays(NX),
         st.sampled_from(["new", "new", "same", "zero"]),
-        st.one_of(st.just(0), st.integers(1, 50), st.just(MAX_HORIZON + 1), st.just(2**32 - 1)),
+        st.one_of(st.just(0), st.integers(1, 50), st.just(MAX_STEPS + 1), st.just(2**32 - 1)),
         st.sampled_from(["pool", "", "p" * 100_000]),
     )
     def check_reset(x0, which, horizon, purpose):
@@ -254,13 +254,13 @@ def test_plant_refuses_every_malformed_control_and_reset_with_a_reason(
         request = ResetEpisode.Request(
             episode_id=episode_id, x0=x0, horizon=horizon, purpose=purpose
         )
-        reply = probe.call(ResetEpisode, graph.RESET_SERVICE, request)
+        reply = probe.call(ResetEpisode, names.RESET_SERVICE, request)
         valid = (
             which == "new"
             and len(x0) == NX
             and finite(x0)
             and PLANT.contains_x0(np.asarray(x0), tol=1e-9)
-            and horizon <= MAX_HORIZON
+            and horizon <= MAX_STEPS
         )
         assert reply.accepted == valid, (reply.reason, as_text(x0), horizon)
         if valid:
@@ -299,7 +299,7 @@ def test_oracle_answers_every_malformed_query_skipped_with_the_reason(ros_contex
     @settings(max_examples=80)
     @given(compare_requests())
     def check(request):
-        reply = probe.call(Compare, graph.COMPARE_SERVICE, request)
+        reply = probe.call(Compare, names.COMPARE_SERVICE, request)
         if _pair_is_valid(request):
             assert reply.preferred in (
                 Compare.Response.PREFER_FIRST,
@@ -336,7 +336,7 @@ def test_human_refuses_every_malformed_query_answer_and_status(
         valid = _pair_is_valid(request) and 0 < len(request.query_id) <= 256
         request.query_id = f"{request.query_id}-{next(ids)}" if valid else request.query_id
         if not valid:
-            reply = probe.call(Compare, graph.COMPARE_SERVICE, request)
+            reply = probe.call(Compare, names.COMPARE_SERVICE, request)
             assert reply.preferred == Compare.Response.SKIPPED
             assert reply.comment.startswith("rejected: ")
             assert request.query_id not in human.store.pending
@@ -349,7 +349,7 @@ def test_human_refuses_every_malformed_query_answer_and_status(
 
     probe.call(  # makes the client
         Compare,
-        graph.COMPARE_SERVICE,
+        names.COMPARE_SERVICE,
         Compare.Request(
             query_id="bad", first=valid_trajectory(X0), second=Compare.Request().second
         ),
@@ -377,7 +377,7 @@ def test_human_refuses_every_malformed_query_answer_and_status(
         }[which]
         reply = probe.call(
             Answer,
-            graph.ANSWER_SERVICE,
+            names.ANSWER_SERVICE,
             Answer.Request(query_id=query_id, choice=choice, comment=comment),
         )
         valid = which == "pending" and choice < 4 and len(comment) <= 1000
@@ -390,7 +390,7 @@ def test_human_refuses_every_malformed_query_answer_and_status(
 
     check_answer()
 
-    status_pub = probe.publisher(LearnerStatus, graph.LEARNER_STATUS_TOPIC, graph.LATCHED_QOS)
+    status_pub = probe.publisher(LearnerStatus, names.LEARNER_STATUS_TOPIC, qos.LATCHED_QOS)
 
     @settings(max_examples=40)
     @given(
@@ -430,8 +430,8 @@ def test_learner_ignores_malformed_episodes_and_theta_statuses(ros_context, exec
         ],
     )
     executor.add_node(learner)
-    episode_pub = probe.publisher(Episode, graph.EPISODE_TOPIC, graph.STREAM_QOS)
-    status_pub = probe.publisher(DiagnosticStatus, graph.THETA_STATUS_TOPIC, graph.LATCHED_QOS)
+    episode_pub = probe.publisher(Episode, names.EPISODE_TOPIC, qos.STREAM_QOS)
+    status_pub = probe.publisher(DiagnosticStatus, names.THETA_STATUS_TOPIC, qos.LATCHED_QOS)
 
     @settings(max_examples=40)
     @given(

@@ -17,8 +17,8 @@ from fault_helpers import TALLY, wait_for
 from prefmpc_analysis.recording import read
 from prefmpc_bringup.cli import main
 from prefmpc_bringup.typestore import prefmpc_typestore
+from prefmpc_common import names, qos
 from prefmpc_msgs.msg import PlantState
-from prefmpc_plant import graph
 
 FLUSH = 0.5  # s: the recorder's flush_period
 SLACK = 0.3  # s: its drain period (0.05 s) and a busy 2-core machine
@@ -35,7 +35,7 @@ def test_a_killed_recorder_loses_at_most_its_flush_period(ros_context, executor,
     )  # fmt: skip
     node = rclpy.create_node("steady_plant", context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
+    pub = node.create_publisher(PlantState, names.STATE_TOPIC, qos.STREAM_QOS)
     try:
         assert wait_for(executor, lambda: pub.get_subscription_count() > 0, timeout=60)
         sent: list[float] = []  # wall time of each step
@@ -54,7 +54,7 @@ def test_a_killed_recorder_loses_at_most_its_flush_period(ros_context, executor,
 
     recording = read(bag)
     assert recording.truncated
-    steps = {recording.decode(m).step for m in recording.messages if m.topic == graph.STATE_TOPIC}
+    steps = {recording.decode(m).step for m in recording.messages if m.topic == names.STATE_TOPIC}
     # (the first half second: the recorder's subscription still matching the publisher)
     due = [i for i, t in enumerate(sent) if t - sent[0] > 0.5 and t < killed_at - FLUSH - SLACK]
     missing = [i for i in due if i not in steps]

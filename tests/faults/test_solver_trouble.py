@@ -11,12 +11,12 @@ import pytest
 from rclpy.parameter import Parameter
 
 from fault_helpers import PLANT, THETA, X0, Probe, assert_control_ok, tally, wait_for
+from prefmpc_common import names, qos
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.mpc import MPC
 from prefmpc_mpc.mpc_node import MPCNode
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
-from prefmpc_plant import graph
 
 STATES = [X0, [0.2, -0.2, 0.2, 0.05, -0.05, 0.05], [-0.15, 0.1, 0.0, 0.0, 0.05, -0.05]]
 
@@ -29,11 +29,11 @@ class MPCUnderTest:
         self.node = MPCNode(context=context, parameter_overrides=overrides)
         executor.add_node(self.node)
         self.probe, self.executor = Probe(context, executor), executor
-        theta_pub = self.probe.publisher(ObjectiveParams, graph.THETA_TOPIC, graph.LATCHED_QOS)
+        theta_pub = self.probe.publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
         theta_pub.publish(theta_message(theta, 1))
         assert wait_for(executor, lambda: self.probe.theta_acks)
         assert self.probe.theta_acks[-1].message == "accepted"
-        self.state_pub = self.probe.publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
+        self.state_pub = self.probe.publisher(PlantState, names.STATE_TOPIC, qos.STREAM_QOS)
 
     def control(self, episode_id: int, step: int, x) -> Control:
         count = len(self.probe.controls)

@@ -16,10 +16,10 @@ import pytest
 from rclpy.parameter import Parameter
 
 from fault_helpers import ROOT, X0, fill_up, tally, tmpfs, valid_trajectory, wait_for
+from prefmpc_common import names
+from prefmpc_common.durable_log import DurableLog, DurableLogError
 from prefmpc_human.human_node import HumanNode
-from prefmpc_learner.durable_log import DurableLog, DurableLogError
 from prefmpc_msgs.srv import Answer, Compare
-from prefmpc_plant import graph
 
 
 @pytest.fixture
@@ -86,8 +86,8 @@ def test_the_human_node_refuses_what_it_cannot_store_and_keeps_serving(
     human = _human(ros_context, folder / "q.jsonl")
     executor.add_node(human)
     client_node = human.create_client  # the node's own context: a client in the same graph
-    compare = client_node(Compare, graph.COMPARE_SERVICE)
-    answer = client_node(Answer, graph.ANSWER_SERVICE)
+    compare = client_node(Compare, names.COMPARE_SERVICE)
+    answer = client_node(Answer, names.ANSWER_SERVICE)
     assert wait_for(executor, compare.service_is_ready)
 
     def call(client, request):

@@ -10,8 +10,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from prefmpc_analysis.recording import RawMessage
-
-CLOCK_TOPIC = "/clock"
+from prefmpc_common.names import CLOCK_TOPIC
 
 
 @dataclass(frozen=True)

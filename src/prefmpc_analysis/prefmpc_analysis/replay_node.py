@@ -14,9 +14,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from prefmpc_analysis.recording import Recording
-from prefmpc_analysis.replay import CLOCK_TOPIC, Cursor, schedule
-from prefmpc_bringup.typestore import message_class
-from prefmpc_plant.graph_node import GraphNode
+from prefmpc_analysis.replay import Cursor, schedule
+from prefmpc_common.interfaces import message_class
+from prefmpc_common.names import CLOCK_TOPIC
+from prefmpc_common.node import GraphNode
 
 TICK = 0.001  # s: timer period, the resolution of the replay's timing
 QUEUE_DEPTH = 1000

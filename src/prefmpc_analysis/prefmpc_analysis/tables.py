@@ -25,14 +25,19 @@ import numpy as np
 import pandas as pd
 
 from prefmpc_analysis.recording import RawMessage, Recording, read
+from prefmpc_common.names import (
+    COMPARE_SERVICE,
+    CONTROL_TOPIC,
+    LEARNER_STATUS_TOPIC,
+    RESET_SERVICE,
+    STATE_TOPIC,
+    THETA_TOPIC,
+    service_events,
+)
 from prefmpc_learner.metrics import max_abs_u, settling_time
 
-STATE_TOPIC = "/plant/state"
-CONTROL_TOPIC = "/mpc/control"
-THETA_TOPIC = "/mpc/theta"
-STATUS_TOPIC = "/learner/status"
-RESET_EVENTS = "/plant/reset/_service_event"
-COMPARE_EVENTS = "/prefmpc/compare/_service_event"
+RESET_EVENTS = service_events(RESET_SERVICE)
+COMPARE_EVENTS = service_events(COMPARE_SERVICE)
 
 # topic -> (ROS type, fields the tables read); checked against the bag's own definitions
 NEEDED: dict[str, list[tuple[str, tuple[str, ...]]]] = {
@@ -46,7 +51,7 @@ NEEDED: dict[str, list[tuple[str, tuple[str, ...]]]] = {
             ("version", "nx", "nu", "q", "r", "p", "strategy", "iteration", "controller"),
         )
     ],
-    STATUS_TOPIC: [
+    LEARNER_STATUS_TOPIC: [
         (
             "prefmpc_msgs/msg/LearnerStatus",
             ("state", "strategy", "iteration", "n_labels", "loss", "theta_version", "message"),
@@ -274,7 +279,7 @@ def _statuses(rec: Recording) -> pd.DataFrame:
             "theta_version": msg.theta_version,
             "message": msg.message,
         }
-        for message, msg in _messages(rec, STATUS_TOPIC)
+        for message, msg in _messages(rec, LEARNER_STATUS_TOPIC)
     ]
     columns = ["time", "state", "strategy", "iteration", "n_labels", "loss", "message"]
     return pd.DataFrame(rows, columns=[*columns, "iterations", "theta_version"])

@@ -17,7 +17,6 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -26,14 +25,16 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.task import Future
 
 from prefmpc_bringup.bag_writer import BagWriteError
+from prefmpc_bringup.params_file import ALL_NODES, default_params_file
 from prefmpc_bringup.recorder_node import EXIT_CANNOT_WRITE, STOPPED
+from prefmpc_common import names, qos
+from prefmpc_common.node import GraphNode, plain_value
 from prefmpc_msgs.msg import LearnerStatus
-from prefmpc_plant import graph
-from prefmpc_plant.graph_node import GraphNode
 
 FINAL_SPIN = 0.5  # s the graph keeps running after the learner finished, for the recorder
 RESTART_DELAY = 0.5  # s before a node that died is started again (--processes)
@@ -58,11 +59,6 @@ EXECUTABLES = {
 # Nodes that always run in a process of their own: the human node answers /prefmpc/compare with
 # an async handler that waits for a person, which needs a SingleThreadedExecutor of its own.
 OWN_PROCESS = ("human",)
-
-
-def default_params_file() -> Path:
-    """The graph's parameter file shipped with this package."""
-    return Path(str(resources.files("prefmpc_bringup") / "config" / "graph.yaml"))
 
 
 @dataclass
@@ -92,13 +88,16 @@ class RunSettings:
         return [*names, "recorder", "learner"] if self.record else [*names, "learner"]
 
     def parameters(self, node: str) -> dict[str, Any]:
-        """Overrides of one node: the run's output folders, then the user's."""
+        """Overrides of one node: the run's output folders, then the user's (for every node,
+        then for this one)."""
         learner = {"output_dir": str(self.out), "theta_subscribers": 2 if self.record else 1}
-        if self.labeler == "human":
-            learner["label_timeout"] = 0.0  # a person takes as long as it takes
         human = {"store": str(self.out / "human_queries.jsonl")}
         own = {"learner": learner, "recorder": {"output": str(self.bag)}, "human": human}
-        return {**own.get(node, {}), **self.overrides.get(node, {})}
+        return {
+            **own.get(node, {}),
+            **self.overrides.get(ALL_NODES, {}),
+            **self.overrides.get(node, {}),
+        }
 
     @property
     def bag(self) -> Path:
@@ -142,7 +141,7 @@ class StatusMonitor(GraphNode):
     def __init__(self, on_status: Callable[[LearnerStatus], None], **kwargs) -> None:
         super().__init__("prefmpc_monitor", **kwargs)
         self.create_subscription(
-            LearnerStatus, graph.LEARNER_STATUS_TOPIC, on_status, graph.STREAM_QOS
+            LearnerStatus, names.LEARNER_STATUS_TOPIC, on_status, qos.STREAM_QOS
         )
 
 
@@ -207,7 +206,11 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
             executor.spin_until_future_complete(Future(), timeout_sec=FINAL_SPIN)
         except BagWriteError as error:  # the recorder said why and stopped recording
             raise storage_failure(settings, str(error), error.path.parent) from None
-        return learner.done.result()
+        summary = learner.done.result()
+        used = {n.get_name(): n.parameter_values() for n in nodes if n is not monitor}
+        alone = [name for name in settings.nodes if name in OWN_PROCESS]
+        used.update(remote_parameters(executor, monitor, alone))
+        return record_parameters(settings, summary, used)
     finally:
         gc.unfreeze()
         for node in reversed(nodes):  # the recorder closes its bag when destroyed
@@ -216,6 +219,41 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
         executor.shutdown()
         rclpy.shutdown(context=context)
         stop_processes(helpers)
+
+
+def record_parameters(
+    settings: RunSettings, summary: dict[str, Any], used: dict[str, dict[str, Any]]
+) -> dict[str, Any]:
+    """The summary with the parameters every node used (the learner's it wrote itself), also
+    in summary.json."""
+    summary["parameters"] = {**summary.get("parameters", {}), **used}
+    settings.summary_path.write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    return summary
+
+
+def remote_parameters(
+    executor: SingleThreadedExecutor, node: Node, names: list[str], timeout: float = 5.0
+) -> dict[str, dict[str, Any]]:
+    """The parameters of the nodes `names` in other processes, through their parameter
+    services; a node that does not answer within `timeout` seconds is left out."""
+    found = {}
+    for name in names:
+        client = AsyncParameterClient(node, name)
+        if not client.wait_for_services(timeout_sec=timeout):
+            continue
+        listed = client.list_parameters()
+        executor.spin_until_future_complete(listed, timeout_sec=timeout)
+        if listed.result() is None:
+            continue
+        keys = sorted(listed.result().result.names)
+        values = client.get_parameters(keys)
+        executor.spin_until_future_complete(values, timeout_sec=timeout)
+        if values.result() is not None:
+            found[name] = {
+                key: plain_value(parameter_value_to_python(value))
+                for key, value in zip(keys, values.result().values, strict=True)
+            }
+    return found
 
 
 def executable(name: str) -> Path:
@@ -334,7 +372,9 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
             raise RuntimeError(
                 f"the learner failed (exit {learner.returncode}); see {settings.out / 'logs'}"
             )
-        return json.loads(settings.summary_path.read_text())
+        others = [n for n in settings.nodes if n != "learner"]
+        used = remote_parameters(executor, monitor, others)
+        return record_parameters(settings, json.loads(settings.summary_path.read_text()), used)
     finally:
         stop_processes(list(processes.values()))
         executor.remove_node(monitor)

@@ -59,24 +59,10 @@ from rosbags.interfaces import (
 )
 
 from prefmpc_bringup.bag_writer import BagWriteError, BagWriter
-from prefmpc_bringup.typestore import message_class
-from prefmpc_plant.graph_node import GraphNode
+from prefmpc_common import names
+from prefmpc_common.interfaces import message_class
+from prefmpc_common.node import GraphNode
 
-GRAPH_TOPICS = [
-    "/plant/state",
-    "/plant/episode",
-    "/mpc/control",
-    "/mpc/theta",
-    "/learner/status",
-    "/prefmpc/pending",
-    "/clock",
-    "/mpc/theta_status",
-    "/plant/reset/_service_event",
-    "/prefmpc/compare/_service_event",
-    "/prefmpc/answer/_service_event",
-]
-DISCOVERED_NAMESPACES = ("/plant/", "/mpc/", "/learner/", "/prefmpc/")
-SERVICE_EVENT_SUFFIX = "/_service_event"
 # Deep enough that a lockstep burst is not dropped between two drains or while a chunk is written.
 QUEUE_DEPTH = 1000
 EXIT_CANNOT_WRITE = 74  # sysexits' EX_IOERR: the bag cannot be written; a restart would repeat it
@@ -141,7 +127,7 @@ class Recorder(GraphNode):
         self.topics = set(
             self.declare_parameter(
                 "topics",
-                GRAPH_TOPICS,
+                list(names.RECORDED_TOPICS),
                 ParameterDescriptor(
                     description="topics to record as soon as they appear", read_only=True
                 ),
@@ -202,9 +188,9 @@ class Recorder(GraphNode):
         if topic in self.topics:
             return True
         return self.discover and (
-            topic == "/clock"
-            or topic.startswith(DISCOVERED_NAMESPACES)
-            or topic.endswith(SERVICE_EVENT_SUFFIX)
+            topic == names.CLOCK_TOPIC
+            or topic.startswith(names.DISCOVERED_NAMESPACES)
+            or topic.endswith(names.SERVICE_EVENT_SUFFIX)
         )
 
     def on_timer(self) -> None:

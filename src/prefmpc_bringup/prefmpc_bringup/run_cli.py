@@ -14,20 +14,20 @@ from typing import Any
 
 import yaml
 
+from prefmpc_bringup.params_file import ALL_NODES, check_renamed, default_params_file, sections
+from prefmpc_common.config import add_flags, given
+from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, FLAGS, GRAPH_STRATEGIES
+
 RUN_FILE = "run.json"  # the options of a run, for --resume
-# flag -> (node, parameter) for the learner's sizes, so small runs need no parameter file
-SIZE_FLAGS = {
-    "controllers": "n_controllers",
-    "initial_size": "n_initial",
-    "pool_size": "n_pool",
-    "eval_states": "n_eval",
-}
+SAVED = ("processes", "params", "labeler", "no_record", "executor", "parameter_services",
+         "max_restarts")  # fmt: skip
+"""The options of `prefmpc run` that run.json keeps beside the parameter overrides."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--strategy", choices=("pool", "qs", "random"), default="pool")
-    parser.add_argument("--iterations", type=int, default=20, help="AL iterations M")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--strategy", choices=GRAPH_STRATEGIES, help=f"the learner's strategy [{DEFAULT_STRATEGY}]"
+    )
     parser.add_argument(
         "--out", type=Path, help="results folder, new or empty (default: out/run-<date>-<time>)"
     )
@@ -55,7 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="NODE.PARAM=VALUE",
-        help="override one parameter (YAML value), e.g. --set oracle.flip_prob=0.1",
+        help="override one parameter (YAML value) of one node, e.g. --set oracle.flip_prob=0.1, "
+        "or of every node, e.g. --set eps=0.1",
     )
     parser.add_argument(
         "--labeler",
@@ -77,24 +78,59 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="one-process mode: start every node's parameter services (ros2 param); they cost "
         "tick rate, and --processes always has them",
     )
-    for flag, param in SIZE_FLAGS.items():
-        parser.add_argument(f"--{flag.replace('_', '-')}", type=int, help=f"learner {param}")
+    add_flags(
+        parser.add_argument_group(
+            "learning (the learner's parameters; a flag not given leaves the parameter file's "
+            "value, else the default in brackets)"
+        ),
+        AL_SETTINGS,
+        FLAGS,
+    )
 
 
 def overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
-    """Per-node parameter overrides from the flags."""
-    learner = {"strategy": args.strategy, "iterations": args.iterations, "seed": args.seed}
-    learner.update(
-        {param: getattr(args, flag) for flag, param in SIZE_FLAGS.items() if getattr(args, flag)}
-    )
-    result: dict[str, dict[str, Any]] = {"learner": learner}
+    """Per-node parameter overrides from the flags that were given (``/**``: every node).
+
+    A parameter that the parameter file sets under ``/**`` (shared, as the MPC's and the
+    learner's horizon) is overridden for every node, never for one alone.
+    """
+    params = args.params or default_params_file()
+    found = sections(params)
+    for node, values in found.items():
+        check_renamed(node, values)
+    everywhere = set(found.get(ALL_NODES, {}))
+    result: dict[str, dict[str, Any]] = {}
+    if args.strategy:
+        result["learner"] = {"strategy": args.strategy}
+    for name, value in given(args, AL_SETTINGS).items():
+        result.setdefault(ALL_NODES if name in everywhere else "learner", {})[name] = value
     for item in args.set:
         target, sep, value = item.partition("=")
-        node, dot, param = target.partition(".")
-        if not (sep and dot and node and param):
-            raise SystemExit(f"--set wants NODE.PARAM=VALUE, got {item!r}")
+        node, _, param = target.rpartition(".")
+        if not (sep and param):
+            raise SystemExit(f"--set wants NODE.PARAM=VALUE or PARAM=VALUE, got {item!r}")
+        node = node or ALL_NODES
+        check_renamed(node, {param: value})
+        if node != ALL_NODES and param in everywhere:
+            raise SystemExit(
+                f"--set {target}: {param} is shared by every node (/** in {params}); "
+                f"use --set {param}=VALUE"
+            )
         result.setdefault(node, {})[param] = yaml.safe_load(value)
     return result
+
+
+def learner_values(settings) -> dict[str, Any]:
+    """The learner's strategy and ALConfig values in this run: defaults, file, overrides."""
+    from prefmpc_bringup.params_file import given as file_values
+
+    defaults = {s.name: s.default for s in AL_SETTINGS}
+    return {
+        "strategy": DEFAULT_STRATEGY,
+        **defaults,
+        **file_values(settings.params_file, "learner"),
+        **settings.parameters("learner"),
+    }
 
 
 def print_status(msg) -> None:
@@ -199,7 +235,11 @@ def main(args: argparse.Namespace) -> int:
         settings.overrides.setdefault("recorder", {})["output"] = str(out / bag)
         print(f"prefmpc run: resuming {out} with the labels of {out / 'labels.jsonl'}")
     mode = "one OS process per node" if args.processes else "one process, one executor"
-    print(f"prefmpc run: {args.strategy}, {args.iterations} iterations, seed {args.seed}, {mode}")
+    learner = learner_values(settings)
+    print(
+        f"prefmpc run: {learner['strategy']}, {learner['iterations']} iterations, seed "
+        f"{learner['seed']}, {mode}"
+    )
     if args.labeler == "human":
         print(f"labelling page: {page_url(settings)}  (or: prefmpc label --list)", flush=True)
     recording = settings.parameters("recorder").get("output", settings.bag)  # (before restarts)
@@ -234,9 +274,7 @@ def main(args: argparse.Namespace) -> int:
 
 def save_run(out: Path, args: argparse.Namespace, run_overrides: dict[str, Any]) -> None:
     """OUT/run.json: what `--resume OUT` needs to start the same run again."""
-    names = ("strategy", "iterations", "seed", "processes", "params", "labeler", "no_record",
-             "executor", "parameter_services", "max_restarts")  # fmt: skip
-    saved = {name: getattr(args, name) for name in names}
+    saved = {name: getattr(args, name) for name in SAVED}
     saved["params"] = str(saved["params"]) if saved["params"] else None
     (out / RUN_FILE).write_text(
         json.dumps({"args": saved, "overrides": run_overrides}, indent=1, sort_keys=True) + "\n"

@@ -1,5 +1,4 @@
-"""ROS types by name: the rclpy class of a type, and a rosbags type store that knows ROS 2
-Jazzy and every prefmpc_msgs type, services included.
+"""A rosbags type store that knows ROS 2 Jazzy and every prefmpc_msgs type, services included.
 
 Recordings are written and read without ROS (rosbags and mcap), so the prefmpc types must be
 registered from their .msg/.srv definitions. The definitions are read from the installed
@@ -9,11 +8,9 @@ and colcon install layouts alike) or through the ament index on a sourced native
 
 from __future__ import annotations
 
-import importlib
 import os
 from functools import cache
 from pathlib import Path
-from typing import Any
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.msg import normalize_msgtype
@@ -26,16 +23,6 @@ _EVENT_TEMPLATE = """service_msgs/ServiceEventInfo info
 {name}_Request[<=1] request
 {name}_Response[<=1] response
 """
-
-
-def message_class(ros_type: str) -> Any:
-    """The rclpy class of `pkg/msg/Name` or `pkg/srv/Name_{Request,Response,Event}`."""
-    package, kind, name = ros_type.split("/")
-    module = importlib.import_module(f"{package}.{kind}")
-    if kind == "srv":
-        service, part = name.rsplit("_", 1)
-        return getattr(getattr(module, service), part)
-    return getattr(module, name)
 
 
 def interface_share_dir() -> Path:

@@ -22,7 +22,8 @@ from rclpy.service_introspection import ServiceIntrospectionState
 from rosbags.highlevel import AnyReader
 
 from prefmpc_bringup.recorder_node import Recorder
-from prefmpc_bringup.typestore import message_class, prefmpc_typestore, rosbags_type
+from prefmpc_bringup.typestore import prefmpc_typestore, rosbags_type
+from prefmpc_common.interfaces import message_class
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
 from prefmpc_msgs.srv import ResetEpisode
 from ros_helpers import fill, owned, spin_until, to_rosbags

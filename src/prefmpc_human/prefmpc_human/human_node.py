@@ -27,6 +27,10 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.task import Future
 
+from prefmpc_common import names, qos
+from prefmpc_common.durable_log import DurableLogError
+from prefmpc_common.node import GraphNode
+from prefmpc_common.spin import spin_node
 from prefmpc_human.messages import (
     choice_name,
     fill_response,
@@ -43,17 +47,12 @@ from prefmpc_human.pending import (
 )
 from prefmpc_human.terminal import TerminalPrompt
 from prefmpc_human.web import WebAnswer, WebServer, WebState, is_loopback, new_token
-from prefmpc_learner.durable_log import DurableLogError
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
 from prefmpc_msgs.msg import LearnerStatus, PendingSet
 from prefmpc_msgs.srv import Answer as AnswerSrv
 from prefmpc_msgs.srv import Compare
-from prefmpc_plant import graph
-from prefmpc_plant.graph_node import GraphNode
-from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.plant_node import make_plant
-from prefmpc_plant.spin import spin_node
+from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
 INBOX_PERIOD = 0.02  # seconds between drains of the web/terminal answer queue
 STATES = {
@@ -79,7 +78,6 @@ class HumanNode(GraphNode):
         super().__init__("human", **kwargs)
         p = self.declare_parameter
         path = p("store", "human_queries.jsonl", _read_only("JSONL of queries and answers")).value
-        model = p("model", DEFAULT_PLANT, _read_only("plant model: outputs C, input box")).value
         self.eps = p("eps", EPS, _read_only("settling band shown on the page")).value
         host = p("host", "127.0.0.1", _read_only("interface of the page; keep it local")).value
         port = p("port", 8765, _read_only("port of the page; 0 = any free port")).value
@@ -92,7 +90,7 @@ class HumanNode(GraphNode):
         self.remind_after = p(
             "remind_after", 300.0, _read_only("log queries waiting longer [s]; 0 = never")
         ).value
-        plant = make_plant(model, 0.0)
+        plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         self.C = np.asarray(plant.C, dtype=float)
         self.u_box = (np.asarray(plant.u_min).tolist(), np.asarray(plant.u_max).tolist())
         self.store = PendingStore(Path(path))
@@ -102,19 +100,19 @@ class HumanNode(GraphNode):
         self.inbox: queue.SimpleQueue[WebAnswer] = queue.SimpleQueue()
         self.page = WebState()
 
-        self.pending_pub = self.create_publisher(PendingSet, graph.PENDING_TOPIC, graph.PENDING_QOS)
+        self.pending_pub = self.create_publisher(PendingSet, names.PENDING_TOPIC, qos.PENDING_QOS)
         self.pending_revision = 0
         # reentrant: a waiting Compare coroutine must not hold back the next request
         self.compare_srv = self.create_service(
-            Compare, graph.COMPARE_SERVICE, self.on_compare, callback_group=ReentrantCallbackGroup()
+            Compare, names.COMPARE_SERVICE, self.on_compare, callback_group=ReentrantCallbackGroup()
         )
-        self.answer_srv = self.create_service(AnswerSrv, graph.ANSWER_SERVICE, self.on_answer)
+        self.answer_srv = self.create_service(AnswerSrv, names.ANSWER_SERVICE, self.on_answer)
         for service in (self.compare_srv, self.answer_srv):
             service.configure_introspection(
-                self.get_clock(), graph.EVENT_QOS, ServiceIntrospectionState.CONTENTS
+                self.get_clock(), qos.EVENT_QOS, ServiceIntrospectionState.CONTENTS
             )
         self.create_subscription(
-            LearnerStatus, graph.LEARNER_STATUS_TOPIC, self.on_status, graph.LATCHED_QOS
+            LearnerStatus, names.LEARNER_STATUS_TOPIC, self.on_status, qos.LATCHED_QOS
         )
         self.create_timer(INBOX_PERIOD, self.on_inbox)
         if self.remind_after > 0:

@@ -16,10 +16,10 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from prefmpc_common import names, qos
 from prefmpc_human.pending import CHOICES
 from prefmpc_msgs.msg import PendingSet
 from prefmpc_msgs.srv import Answer
-from prefmpc_plant import graph
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,9 +53,9 @@ def main(args: argparse.Namespace) -> int:
 
 
 def answer(executor: SingleThreadedExecutor, node: Node, args: argparse.Namespace) -> int:
-    client = node.create_client(Answer, graph.ANSWER_SERVICE)
+    client = node.create_client(Answer, names.ANSWER_SERVICE)
     if not client.wait_for_service(timeout_sec=args.timeout):
-        print(f"no human node serves {graph.ANSWER_SERVICE}", file=sys.stderr)
+        print(f"no human node serves {names.ANSWER_SERVICE}", file=sys.stderr)
         return 2
     request = Answer.Request(
         query_id=args.query_id, choice=CHOICES.index(args.choice), comment=args.comment
@@ -63,7 +63,7 @@ def answer(executor: SingleThreadedExecutor, node: Node, args: argparse.Namespac
     future = client.call_async(request)
     executor.spin_until_future_complete(future, timeout_sec=args.timeout)
     if not future.done():
-        print(f"no reply from {graph.ANSWER_SERVICE} within {args.timeout} s", file=sys.stderr)
+        print(f"no reply from {names.ANSWER_SERVICE} within {args.timeout} s", file=sys.stderr)
         return 2
     reply = future.result()
     if not reply.accepted:
@@ -76,13 +76,13 @@ def answer(executor: SingleThreadedExecutor, node: Node, args: argparse.Namespac
 def list_pending(executor: SingleThreadedExecutor, node: Node, timeout: float) -> int:
     """Print the current pending set: the first (latched) message is the whole of it."""
     seen: list[PendingSet] = []
-    node.create_subscription(PendingSet, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
+    node.create_subscription(PendingSet, names.PENDING_TOPIC, seen.append, qos.PENDING_QOS)
     clock = node.get_clock()
     deadline = clock.now().nanoseconds + timeout * 1e9
     while not seen and clock.now().nanoseconds < deadline:
         executor.spin_once(timeout_sec=0.05)
     if not seen:
-        print(f"nothing on {graph.PENDING_TOPIC} within {timeout} s", file=sys.stderr)
+        print(f"nothing on {names.PENDING_TOPIC} within {timeout} s", file=sys.stderr)
         return 2
     latest = seen[-1]
     print(

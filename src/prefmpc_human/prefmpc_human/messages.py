@@ -6,11 +6,11 @@ from typing import Any
 
 import numpy as np
 
+from prefmpc_common.messages import duration_message, time_message
 from prefmpc_human.pending import CHOICES, Answer, Query
 from prefmpc_msgs.msg import PendingQuery, PendingSet
 from prefmpc_msgs.msg import Trajectory as TrajectoryMsg
 from prefmpc_msgs.srv import Compare
-from prefmpc_plant.messages import duration_message, time_message
 
 PREFERRED = {
     "first": Compare.Response.PREFER_FIRST,

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from prefmpc_learner.durable_log import DurableLog, DurableLogError
+from prefmpc_common.durable_log import DurableLog, DurableLogError
 
 # The choices of prefmpc_msgs/srv/Answer, in the order of its constants FIRST..SKIP.
 CHOICES = ("first", "second", "tie", "skip")

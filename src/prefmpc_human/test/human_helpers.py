@@ -9,12 +9,11 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from prefmpc_common import names
 from prefmpc_human.human_node import HumanNode
 from prefmpc_msgs.msg import Trajectory
 from prefmpc_msgs.srv import Answer, Compare
-from prefmpc_plant import graph
-from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.plant_node import make_plant
+from prefmpc_plant.model import DEFAULT_PLANT, make_plant
 
 PLANT = make_plant(DEFAULT_PLANT, 0.0)
 NX, NU = PLANT.A.shape[0], PLANT.B.shape[1]
@@ -57,8 +56,8 @@ class Learner(Node):
 
     def __init__(self, context) -> None:
         super().__init__("stand_in_learner", context=context)
-        self.compare = self.create_client(Compare, graph.COMPARE_SERVICE)
-        self.answer = self.create_client(Answer, graph.ANSWER_SERVICE)
+        self.compare = self.create_client(Compare, names.COMPARE_SERVICE)
+        self.answer = self.create_client(Answer, names.ANSWER_SERVICE)
 
     def ask(self, query_id: str, seed: int = 1):
         return self.compare.call_async(compare_request(query_id, seed))

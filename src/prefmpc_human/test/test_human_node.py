@@ -9,9 +9,9 @@ import pytest
 from rclpy.node import Node
 
 from human_helpers import Learner, compare_request, human_node
+from prefmpc_common import names, qos
 from prefmpc_msgs.msg import PendingSet
 from prefmpc_msgs.srv import Answer, Compare
-from prefmpc_plant import graph
 from ros_helpers import spin_until
 
 
@@ -32,7 +32,7 @@ def graph_nodes(executor, ros_context, tmp_path):
 def test_many_queries_wait_and_each_answer_reaches_its_request(executor, graph_nodes):
     human, learner = graph_nodes
     seen: list[PendingSet] = []
-    learner.create_subscription(PendingSet, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
+    learner.create_subscription(PendingSet, names.PENDING_TOPIC, seen.append, qos.PENDING_QOS)
     futures = {qid: learner.ask(qid) for qid in ("q1", "q2", "q3")}
     spin_until(executor, lambda: len(human.store.pending) == 3)
     spin_until(executor, lambda: seen and seen[-1].pending_count == 3)
@@ -141,7 +141,7 @@ def _late_subscriber(executor, context) -> PendingSet:
     late = Node("late_subscriber", context=context)
     executor.add_node(late)
     seen: list[PendingSet] = []
-    late.create_subscription(PendingSet, graph.PENDING_TOPIC, seen.append, graph.PENDING_QOS)
+    late.create_subscription(PendingSet, names.PENDING_TOPIC, seen.append, qos.PENDING_QOS)
     try:
         spin_until(executor, lambda: seen)
         end = time.monotonic() + 0.3  # nothing older follows the latest

@@ -35,25 +35,24 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future
 
+from prefmpc_common import names, qos
+from prefmpc_common.config import as_dict
+from prefmpc_common.durable_log import DurableLog
+from prefmpc_common.node import GraphNode
+from prefmpc_common.spin import quiet_cleanup
 from prefmpc_learner.al_loop import ALLoop
-from prefmpc_learner.durable_log import DurableLog
+from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.loop_io import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
-from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPES, ALConfig, split_generators
-from prefmpc_learner.strategies import STRATEGIES
+from prefmpc_learner.problem import ALConfig, split_generators
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Episode, LearnerStatus, ObjectiveParams
 from prefmpc_msgs.srv import Compare, ResetEpisode
-from prefmpc_plant import graph
-from prefmpc_plant.graph_node import GraphNode
-from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.plant_node import make_plant
-from prefmpc_plant.spin import quiet_cleanup
+from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
 WATCHDOG_MIN_DELAY = 0.005  # s: the watchdog fires at the earliest deadline, at most this often
-GRAPH_STRATEGIES = tuple(s for s in STRATEGIES if s != "full")
 LABELS = {
     Compare.Response.PREFER_FIRST: 1.0,
     Compare.Response.PREFER_SECOND: 0.0,
@@ -89,7 +88,7 @@ def summary_dict(
             "unstable_thetas": sum(not h.stability["stable"] for h in history),
         },
         "history": [record.as_dict() for record in history],
-        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
+        "config": as_dict(config),
         **extra,
     }
 
@@ -107,29 +106,13 @@ class LearnerNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("learner", **kwargs)
-        text = lambda description: ParameterDescriptor(description=description, read_only=True)  # noqa: E731
         p = self.declare_parameter
-        self.strategy = p("strategy", "pool", text(f"one of {GRAPH_STRATEGIES}")).value
+        self.strategy = self.declare("strategy", DEFAULT_STRATEGY, f"one of {GRAPH_STRATEGIES}")
         if self.strategy not in GRAPH_STRATEGIES:
             raise ValueError(f"strategy must be one of {GRAPH_STRATEGIES}, got {self.strategy!r}")
-        self.config = ALConfig(
-            iterations=p("iterations", 20, _int("AL iterations M")).value,
-            seed=p("seed", 0, _int("seed of the whole run")).value,
-            n_k=p("n_k", 1, _int("pairs labelled per iteration", 1)).value,
-            diversity=p("diversity", "Dp+d", text("D^k: Dp+d, Dp, d, Dp*d or 1")).value,
-            n_controllers=p("n_controllers", 10, _int("size of C^0", 2)).value,
-            n_initial=p("n_initial", 20, _int("labelled pairs of D^0", 1)).value,
-            n_pool=p("n_pool", 280, _int("unlabelled pool pairs")).value,
-            n_eval=p("n_eval", 10, _int("evaluation states", 1)).value,
-            n_steps=p("n_steps", 30, _int("steps of every episode", 1)).value,
-            recipe=p("recipe", ALConfig.recipe, text(f"how theta is learned: {RECIPES}")).value,
-            acquisition=p(
-                "acquisition", ALConfig.acquisition, text(f"pool score: auto or {ACQUISITIONS}")
-            ).value,
-            qs_x0=p("qs_x0", ALConfig.qs_x0, text(f"query-synthesis state: auto or {QS_X0}")).value,
-            strategies=(self.strategy,),
-        )
-        model = p("model", DEFAULT_PLANT, text("plant model (for X0 and C)")).value
+        self.config = self.declare_dataclass(ALConfig, AL_SETTINGS, strategies=(self.strategy,))
+        plant_config = self.declare_dataclass(PlantConfig, PLANT_SETTINGS)
+        text = lambda description: ParameterDescriptor(description=description, read_only=True)  # noqa: E731
         output = p("output_dir", "", text("folder for labels.jsonl and summary.json")).value
         self.episode_timeout = p("episode_timeout", 30.0, text("wall seconds per episode")).value
         self.label_timeout = p("label_timeout", 0.0, text("wall seconds per label; 0 = wait")).value
@@ -146,7 +129,7 @@ class LearnerNode(GraphNode):
             _int("start once this many nodes subscribe /mpc/theta (the MPC, a recorder)", 1),
         ).value
 
-        self.plant = make_plant(model, 0.0)
+        self.plant = plant_config.plant()
         rng = np.random.default_rng(self.config.seed)
         problem, generators = split_generators(self.config, self.plant, rng)
         self.loop = ALLoop(problem, self.strategy, self.config, generators[self.strategy])
@@ -172,18 +155,16 @@ class LearnerNode(GraphNode):
         self.run_task = None
         self.started = time.monotonic()
 
-        self.theta_pub = self.create_publisher(
-            ObjectiveParams, graph.THETA_TOPIC, graph.LATCHED_QOS
-        )
+        self.theta_pub = self.create_publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
         self.status_pub = self.create_publisher(
-            LearnerStatus, graph.LEARNER_STATUS_TOPIC, graph.LATCHED_QOS
+            LearnerStatus, names.LEARNER_STATUS_TOPIC, qos.LATCHED_QOS
         )
-        self.create_subscription(Episode, graph.EPISODE_TOPIC, self.on_episode, graph.STREAM_QOS)
+        self.create_subscription(Episode, names.EPISODE_TOPIC, self.on_episode, qos.STREAM_QOS)
         self.create_subscription(
-            DiagnosticStatus, graph.THETA_STATUS_TOPIC, self.on_theta_status, graph.LATCHED_QOS
+            DiagnosticStatus, names.THETA_STATUS_TOPIC, self.on_theta_status, qos.LATCHED_QOS
         )
-        self.reset_client = self.create_client(ResetEpisode, graph.RESET_SERVICE)
-        self.compare_client = self.create_client(Compare, graph.COMPARE_SERVICE)
+        self.reset_client = self.create_client(ResetEpisode, names.RESET_SERVICE)
+        self.compare_client = self.create_client(Compare, names.COMPARE_SERVICE)
         self.start_timer = self.create_timer(0.0, self.on_start, clock=self.steady)
         # One steady timer serves every sleep and timeout (no timer created per wait); it is
         # armed for the earliest deadline only, so it costs the executor nothing meanwhile.
@@ -449,6 +430,7 @@ class LearnerNode(GraphNode):
             "counts": dict(self.counts),
             "theta_versions": self.version,
             "wall_time": time.monotonic() - self.started,
+            "parameters": {self.get_name(): self.parameter_values()},
         }
         return summary_dict(self.config, self.strategy, self.loop.history, extra)
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from prefmpc_learner.trajectory import Trajectory
 from prefmpc_msgs.msg import Trajectory as TrajectoryMsg
-from prefmpc_plant.episode import MAX_HORIZON
+from prefmpc_plant.episode import MAX_STEPS
 
 
 class MalformedMessageError(ValueError):
@@ -34,8 +34,8 @@ def trajectory_from_message(msg: TrajectoryMsg) -> Trajectory:
     nx, nu, steps = int(msg.nx), int(msg.nu), int(msg.steps)
     if nx < 1 or nu < 1 or steps < 1:
         raise MalformedMessageError(f"nx, nu and steps must be >= 1, got {nx}, {nu}, {steps}")
-    if steps > MAX_HORIZON:
-        raise MalformedMessageError(f"steps must be <= {MAX_HORIZON} (an episode), got {steps}")
+    if steps > MAX_STEPS:
+        raise MalformedMessageError(f"steps must be <= {MAX_STEPS} (an episode), got {steps}")
     for name, values, size in (
         ("x", msg.x, (steps + 1) * nx),
         ("u", msg.u, steps * nu),

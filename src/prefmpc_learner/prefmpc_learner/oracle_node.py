@@ -15,16 +15,15 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.service_introspection import ServiceIntrospectionState
 
+from prefmpc_common import names, qos
+from prefmpc_common.messages import duration_message
+from prefmpc_common.node import GraphNode
+from prefmpc_common.spin import spin_node
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_msgs.srv import Compare
-from prefmpc_plant import graph
-from prefmpc_plant.graph_node import GraphNode
-from prefmpc_plant.messages import duration_message
-from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.plant_node import make_plant
-from prefmpc_plant.spin import spin_node
+from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
 
 def _descriptor(text: str, low: float | None = None, high: float | None = None):
@@ -37,9 +36,7 @@ class OracleNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("oracle", **kwargs)
-        model = self.declare_parameter(
-            "model", DEFAULT_PLANT, _descriptor("plant model whose C gives the outputs y = C x")
-        ).value
+        plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         eps = self.declare_parameter(
             "eps", EPS, _descriptor("settling band |y| <= eps [output units]", 0.0, 1e9)
         ).value
@@ -52,10 +49,7 @@ class OracleNode(GraphNode):
         tie_band = self.declare_parameter(
             "tie_band", 0.0, _descriptor("settling times this close count as equal", 0.0, 1e9)
         ).value
-        seed = self.declare_parameter(
-            "seed", 0, ParameterDescriptor(description="seed of the noisy teacher", read_only=True)
-        ).value
-        plant = make_plant(model, 0.0)
+        seed = self.declare("seed", 0, "seed of the noisy teacher")
         self.sizes = (plant.nx, plant.nu)
         self.preference = PreferenceFunction(
             plant.C,
@@ -66,9 +60,9 @@ class OracleNode(GraphNode):
             rng=np.random.default_rng(seed),
         )
         self.answered_by = "oracle:noisy" if self.preference.noisy else "oracle"
-        self.service = self.create_service(Compare, graph.COMPARE_SERVICE, self.on_compare)
+        self.service = self.create_service(Compare, names.COMPARE_SERVICE, self.on_compare)
         self.service.configure_introspection(
-            self.get_clock(), graph.EVENT_QOS, ServiceIntrospectionState.CONTENTS
+            self.get_clock(), qos.EVENT_QOS, ServiceIntrospectionState.CONTENTS
         )
 
     def on_compare(self, request: Compare.Request, response: Compare.Response):

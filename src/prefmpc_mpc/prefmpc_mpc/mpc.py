@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from prefmpc_common.config import settings
 from prefmpc_mpc.theta import Theta
 
 FORMULATIONS = ("condensed", "sparse")
@@ -43,6 +45,24 @@ DEFAULT_HORIZON = 30
 DEFAULT_EPS_ABS = 1e-7
 DEFAULT_EPS_REL = 1e-7
 DEFAULT_MAX_ITER = 500
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """The MPC node's settings; ``horizon`` is the learner's ``ALConfig.horizon`` too (one value
+    for both, under /** in graph.yaml)."""
+
+    horizon: int = DEFAULT_HORIZON
+    max_iter: int = DEFAULT_MAX_ITER
+
+
+MPC_SETTINGS = settings(
+    MPCConfig,
+    {
+        "horizon": "prediction horizon N [steps]",
+        "max_iter": "OSQP iterations per tick; then the best iterate (STATUS_MAX_ITER)",
+    },
+)
 ACTIVE_SET_MAX_ITER = 8
 """Primal-dual active-set iterations tried from a guess before falling back to OSQP."""
 MAX_REGIONS = 1024

@@ -17,17 +17,16 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 
+from prefmpc_common import names, qos
+from prefmpc_common.messages import vector
+from prefmpc_common.node import GraphNode
+from prefmpc_common.spin import spin_node
 from prefmpc_mpc.messages import control_message, solver_status, theta_from_message
-from prefmpc_mpc.mpc import DEFAULT_HORIZON, DEFAULT_MAX_ITER, MPC
+from prefmpc_mpc.mpc import MPC, MPC_SETTINGS, MPCConfig
 from prefmpc_mpc.theta import InvalidThetaError
 from prefmpc_msgs.msg import Control, ObjectiveParams, PlantState
-from prefmpc_plant import graph
-from prefmpc_plant.graph_node import GraphNode
-from prefmpc_plant.messages import vector
-from prefmpc_plant.plant_node import declare_plant
-from prefmpc_plant.spin import spin_node
+from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
 
 class MPCNode(GraphNode):
@@ -35,34 +34,20 @@ class MPCNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("mpc", **kwargs)
-        self.horizon = self.declare_parameter(
-            "horizon",
-            DEFAULT_HORIZON,
-            ParameterDescriptor(description="prediction horizon N [steps]", read_only=True),
-        ).value
-        self.max_iter = self.declare_parameter(
-            "max_iter",
-            DEFAULT_MAX_ITER,
-            ParameterDescriptor(
-                description="OSQP iterations per tick; then the best iterate (STATUS_MAX_ITER)",
-                read_only=True,
-            ),
-        ).value
-        self.plant = declare_plant(self)
+        self.config = self.declare_dataclass(MPCConfig, MPC_SETTINGS)
+        self.plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         self.mpc: MPC | None = None  # built on the first valid theta
         self.version = 0
         self.episode_id = 0
         self.zero_u = np.zeros(self.plant.nu)
         self.control = Control()  # filled and published every tick (publishing copies it)
 
-        self.control_pub = self.create_publisher(Control, graph.CONTROL_TOPIC, graph.STREAM_QOS)
+        self.control_pub = self.create_publisher(Control, names.CONTROL_TOPIC, qos.STREAM_QOS)
         self.theta_status_pub = self.create_publisher(
-            DiagnosticStatus, graph.THETA_STATUS_TOPIC, graph.LATCHED_QOS
+            DiagnosticStatus, names.THETA_STATUS_TOPIC, qos.LATCHED_QOS
         )
-        self.create_subscription(PlantState, graph.STATE_TOPIC, self.on_state, graph.STREAM_QOS)
-        self.create_subscription(
-            ObjectiveParams, graph.THETA_TOPIC, self.on_theta, graph.LATCHED_QOS
-        )
+        self.create_subscription(PlantState, names.STATE_TOPIC, self.on_state, qos.STREAM_QOS)
+        self.create_subscription(ObjectiveParams, names.THETA_TOPIC, self.on_theta, qos.LATCHED_QOS)
 
     def on_theta(self, msg: ObjectiveParams) -> None:
         try:
@@ -72,7 +57,9 @@ class MPCNode(GraphNode):
                 )
             theta = theta_from_message(msg)
             if self.mpc is None:
-                self.mpc = MPC(self.plant, theta, self.horizon, max_iter=self.max_iter)
+                self.mpc = MPC(
+                    self.plant, theta, self.config.horizon, max_iter=self.config.max_iter
+                )
             else:
                 self.mpc.set_theta(theta)
         except (InvalidThetaError, ValueError) as exc:

@@ -11,7 +11,7 @@ import numpy as np
 
 from prefmpc_plant.model import LinearPlant
 
-MAX_HORIZON = 100_000
+MAX_STEPS = 100_000
 """Steps an episode may have: its record is kept in memory and sent as one message."""
 
 
@@ -28,14 +28,14 @@ class EpisodeRunner:
     hold the episode so far (rows 0..step of states, 0..step-1 of the others).
     """
 
-    def __init__(self, plant: LinearPlant, default_horizon: int) -> None:
-        if not 1 <= default_horizon <= MAX_HORIZON:
-            raise EpisodeError(f"horizon must be in [1, {MAX_HORIZON}], got {default_horizon}")
+    def __init__(self, plant: LinearPlant, default_steps: int) -> None:
+        if not 1 <= default_steps <= MAX_STEPS:
+            raise EpisodeError(f"n_steps must be in [1, {MAX_STEPS}], got {default_steps}")
         self.plant = plant
-        self.default_horizon = default_horizon
+        self.default_steps = default_steps
         self.episode_id = 0
         self.step = 0
-        self.horizon = 0
+        self.n_steps = 0
         self.missed = 0
         self.total_steps = 0
         self.purpose = ""
@@ -46,7 +46,7 @@ class EpisodeRunner:
     @property
     def active(self) -> bool:
         """True while the episode still needs inputs."""
-        return self.episode_id > 0 and self.step < self.horizon
+        return self.episode_id > 0 and self.step < self.n_steps
 
     @property
     def x(self) -> np.ndarray:
@@ -58,7 +58,7 @@ class EpisodeRunner:
         """Simulated time [s] of the current state."""
         return self.total_steps * self.plant.Ts
 
-    def start(self, episode_id: int, x0: np.ndarray, horizon: int = 0, purpose: str = "") -> None:
+    def start(self, episode_id: int, x0: np.ndarray, n_steps: int = 0, purpose: str = "") -> None:
         """Begin episode `episode_id` at `x0`, which must lie in the initial-state box X0."""
         x0 = np.asarray(x0, dtype=float)
         if episode_id < 1:
@@ -76,19 +76,20 @@ class EpisodeRunner:
                 f"x0[{i}]={x0[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]" for i in outside
             )
             raise EpisodeError(f"x0 is outside the initial-state box X0: {detail}")
-        if not 0 <= horizon <= MAX_HORIZON:
+        if not 0 <= n_steps <= MAX_STEPS:
             raise EpisodeError(
-                f"horizon must be in [0, {MAX_HORIZON}] (0 = default), got {horizon}"
+                f"steps of an episode (a reset's horizon) must be in [0, {MAX_STEPS}] "
+                f"(0 = default), got {n_steps}"
             )
         self.episode_id = episode_id
         self.step = 0
-        self.horizon = horizon or self.default_horizon
+        self.n_steps = n_steps or self.default_steps
         self.missed = 0
         self.purpose = purpose
-        self.states = np.empty((self.horizon + 1, self.plant.nx))
+        self.states = np.empty((self.n_steps + 1, self.plant.nx))
         self.states[0] = x0
-        self.inputs = np.empty((self.horizon, self.plant.nu))
-        self.versions = np.zeros(self.horizon, dtype=np.uint32)
+        self.inputs = np.empty((self.n_steps, self.plant.nu))
+        self.versions = np.zeros(self.n_steps, dtype=np.uint32)
 
     def check_input(self, u: np.ndarray) -> np.ndarray:
         """The input as applied: right size, finite, saturated to the input box."""

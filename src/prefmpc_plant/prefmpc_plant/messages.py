@@ -2,28 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Time
 
 from prefmpc_msgs.msg import Episode, PlantState
 from prefmpc_plant.episode import EpisodeRunner
-
-
-def time_message(seconds: float, msg: Time | None = None) -> Time:
-    """A builtin_interfaces/Time for a non-negative time in seconds, rounded to the nanosecond;
-    written into ``msg`` when given."""
-    sec, nanosec = divmod(round(seconds * 1e9), 1_000_000_000)
-    if msg is None:
-        return Time(sec=sec, nanosec=nanosec)
-    msg.sec = sec
-    msg.nanosec = nanosec
-    return msg
-
-
-def duration_message(seconds: float) -> Duration:
-    """A builtin_interfaces/Duration for a non-negative duration in seconds."""
-    nanoseconds = round(seconds * 1e9)
-    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def state_message(runner: EpisodeRunner, stamp: Time, msg: PlantState | None = None) -> PlantState:
@@ -33,7 +15,7 @@ def state_message(runner: EpisodeRunner, stamp: Time, msg: PlantState | None = N
         msg = PlantState()
     msg.episode_id = runner.episode_id
     msg.step = runner.step
-    msg.horizon = runner.horizon
+    msg.horizon = runner.n_steps  # the episode's length (the field's name on the wire)
     msg.header.stamp = stamp
     x = runner.x
     msg.x = x.tolist()
@@ -56,8 +38,3 @@ def episode_message(runner: EpisodeRunner, stamp: Time) -> Episode:
     msg.u = runner.inputs[: runner.step].ravel().tolist()
     msg.theta_versions = runner.versions[: runner.step].tolist()
     return msg
-
-
-def vector(values) -> np.ndarray:
-    """A float64[] field (array.array in rclpy) as a NumPy vector."""
-    return np.asarray(values, dtype=float)

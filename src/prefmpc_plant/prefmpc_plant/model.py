@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from prefmpc_common.config import settings
+
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_PLANT = "oscillating_masses"
 
@@ -313,3 +315,44 @@ def plant_by_name(name_or_path: str | Path = DEFAULT_PLANT) -> LinearPlant:
         return load_plant(shipped)
     known = sorted({DEFAULT_PLANT, *(p.stem for p in MODELS_DIR.glob("*.yaml"))})
     raise ValueError(f"unknown plant {text!r}: expected one of {known} or a YAML file path")
+
+
+def make_plant(model: str = DEFAULT_PLANT, ts: float = 0.0) -> LinearPlant:
+    """The plant named `model` (built-in name or YAML file), re-sampled at `ts` if `ts` > 0.
+
+    Only continuous-time models (the built-in one, or a YAML file with Ac, Bc) can be re-sampled;
+    a discrete-time model refuses a different Ts.
+    """
+    import yaml
+
+    plant = plant_by_name(model)
+    if ts <= 0 or ts == plant.Ts:
+        return plant
+    if model == DEFAULT_PLANT:
+        return oscillating_masses(Ts=ts)
+    data = yaml.safe_load(Path(model).read_text())
+    if "A" in data:
+        raise ValueError(f"{model} is a discrete-time model sampled at {plant.Ts} s; ts={ts}")
+    return plant_from_dict({**data, "Ts": ts}, model)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Which plant every node uses (the plant, the MPC's prediction model, the labellers' C)."""
+
+    model: str = DEFAULT_PLANT
+    ts: float = 0.0
+
+    def plant(self) -> LinearPlant:
+        return make_plant(self.model, self.ts)
+
+
+PLANT_SETTINGS = settings(
+    PlantConfig,
+    {
+        "model": "plant model: 'oscillating_masses', a model in prefmpc_plant/models or a YAML "
+        "file",
+        "ts": "sampling time Ts [s]; 0 = the model's own",
+    },
+)
+"""The parameters of every node that needs the plant (shared in graph.yaml under /**)."""

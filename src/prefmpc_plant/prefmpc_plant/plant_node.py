@@ -11,67 +11,22 @@ subscribes /mpc/control, serves /plant/reset. Two modes:
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-import yaml
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from rclpy.service_introspection import ServiceIntrospectionState
 from rosgraph_msgs.msg import Clock
 
+from prefmpc_common import names, qos
+from prefmpc_common.messages import time_message, vector
+from prefmpc_common.node import GraphNode
+from prefmpc_common.spin import spin_node
 from prefmpc_msgs.msg import Control, Episode, PlantState
 from prefmpc_msgs.srv import ResetEpisode
-from prefmpc_plant import graph
 from prefmpc_plant.episode import EpisodeError, EpisodeRunner
-from prefmpc_plant.graph_node import GraphNode
-from prefmpc_plant.messages import episode_message, state_message, time_message, vector
-from prefmpc_plant.model import (
-    DEFAULT_PLANT,
-    LinearPlant,
-    oscillating_masses,
-    plant_by_name,
-    plant_from_dict,
-)
-from prefmpc_plant.spin import spin_node
+from prefmpc_plant.messages import episode_message, state_message
+from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
 MODES = ("lockstep", "realtime")
-
-
-def make_plant(model: str, ts: float) -> LinearPlant:
-    """The plant named `model` (built-in name or YAML file), re-sampled at `ts` if `ts` > 0.
-
-    Only continuous-time models (the built-in one, or a YAML file with Ac, Bc) can be re-sampled;
-    a discrete-time model refuses a different Ts.
-    """
-    plant = plant_by_name(model)
-    if ts <= 0 or ts == plant.Ts:
-        return plant
-    if model == DEFAULT_PLANT:
-        return oscillating_masses(Ts=ts)
-    data = yaml.safe_load(Path(model).read_text())
-    if "A" in data:
-        raise ValueError(f"{model} is a discrete-time model sampled at {plant.Ts} s; ts={ts}")
-    return plant_from_dict({**data, "Ts": ts}, model)
-
-
-def declare_plant(node: Node) -> LinearPlant:
-    """Declare the `model` and `ts` parameters of a node that needs the plant; the plant."""
-    model = node.declare_parameter(
-        "model",
-        DEFAULT_PLANT,
-        ParameterDescriptor(
-            description="plant model: 'oscillating_masses' or a YAML file path", read_only=True
-        ),
-    ).value
-    ts = node.declare_parameter(
-        "ts",
-        0.0,
-        ParameterDescriptor(
-            description="sampling time Ts [s]; 0 = the model's own", read_only=True
-        ),
-    ).value
-    return make_plant(model, ts)
 
 
 class PlantNode(GraphNode):
@@ -79,43 +34,33 @@ class PlantNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("plant", **kwargs)
-        self.mode = self.declare_parameter(
-            "mode",
-            "lockstep",
-            ParameterDescriptor(
-                description="lockstep (step on each control, publish /clock) or realtime",
-                read_only=True,
-            ),
-        ).value
-        horizon = self.declare_parameter(
-            "horizon",
-            30,
-            ParameterDescriptor(
-                description="steps of an episode when /plant/reset gives 0", read_only=True
-            ),
-        ).value
+        self.mode = self.declare(
+            "mode", "lockstep", "lockstep (step on each control, publish /clock) or realtime"
+        )
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        self.runner = EpisodeRunner(declare_plant(self), horizon)
+        n_steps = self.declare("n_steps", 30, "steps of an episode when /plant/reset gives 0")
+        plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
+        self.runner = EpisodeRunner(plant, n_steps)
         self.pending = None  # realtime: (u, theta version) received for the current step, if any
         # Filled and published every tick (a publisher copies the message it is given).
         self.clock_msg = Clock()
         self.state_msg = PlantState()
 
-        self.state_pub = self.create_publisher(PlantState, graph.STATE_TOPIC, graph.STREAM_QOS)
-        self.episode_pub = self.create_publisher(Episode, graph.EPISODE_TOPIC, graph.STREAM_QOS)
+        self.state_pub = self.create_publisher(PlantState, names.STATE_TOPIC, qos.STREAM_QOS)
+        self.episode_pub = self.create_publisher(Episode, names.EPISODE_TOPIC, qos.STREAM_QOS)
         self.status_pub = self.create_publisher(
-            DiagnosticStatus, graph.PLANT_STATUS_TOPIC, graph.STREAM_QOS
+            DiagnosticStatus, names.PLANT_STATUS_TOPIC, qos.STREAM_QOS
         )
         self.clock_pub = (
-            self.create_publisher(Clock, graph.CLOCK_TOPIC, graph.CLOCK_QOS)
+            self.create_publisher(Clock, names.CLOCK_TOPIC, qos.CLOCK_QOS)
             if self.mode == "lockstep"
             else None
         )
-        self.create_subscription(Control, graph.CONTROL_TOPIC, self.on_control, graph.STREAM_QOS)
-        self.reset_srv = self.create_service(ResetEpisode, graph.RESET_SERVICE, self.on_reset)
+        self.create_subscription(Control, names.CONTROL_TOPIC, self.on_control, qos.STREAM_QOS)
+        self.reset_srv = self.create_service(ResetEpisode, names.RESET_SERVICE, self.on_reset)
         self.reset_srv.configure_introspection(
-            self.get_clock(), graph.EVENT_QOS, ServiceIntrospectionState.CONTENTS
+            self.get_clock(), qos.EVENT_QOS, ServiceIntrospectionState.CONTENTS
         )
         self.timer = (
             self.create_timer(self.runner.plant.Ts, self.on_timer)

@@ -9,13 +9,13 @@ from prefmpc_plant.model import oscillating_masses
 
 @pytest.fixture
 def runner():
-    return EpisodeRunner(oscillating_masses(), default_horizon=3)
+    return EpisodeRunner(oscillating_masses(), default_steps=3)
 
 
-def test_episode_advances_with_the_plant_model_and_ends_at_the_horizon(runner):
+def test_episode_advances_with_the_plant_model_and_ends_after_its_steps(runner):
     x0 = np.array([0.1, -0.2, 0.05, 0.0, 0.01, -0.05])
     runner.start(1, x0)
-    assert (runner.active, runner.step, runner.horizon) == (True, 0, 3)
+    assert (runner.active, runner.step, runner.n_steps) == (True, 0, 3)
     u = np.array([0.5, -1.0])
     x1 = runner.advance(u)
     np.testing.assert_array_equal(x1, runner.plant.A @ x0 + runner.plant.B @ u)
@@ -67,13 +67,13 @@ def test_reset_refuses_with_a_reason(runner, episode_id, x0, reason):
 
 
 def test_an_episode_too_long_to_keep_in_memory_is_refused(runner):
-    with pytest.raises(EpisodeError, match=r"horizon must be in \[0, 100000\]"):
-        runner.start(1, np.zeros(6), horizon=2**32 - 1)  # a uint32 from a reset request
+    with pytest.raises(EpisodeError, match=r"must be in \[0, 100000\]"):
+        runner.start(1, np.zeros(6), n_steps=2**32 - 1)  # a uint32 from a reset request
     assert runner.episode_id == 0
 
 
 def test_a_reused_episode_id_is_refused_and_time_is_monotone_across_episodes(runner):
-    runner.start(1, np.zeros(6), horizon=2)
+    runner.start(1, np.zeros(6), n_steps=2)
     runner.advance(np.zeros(2))
     with pytest.raises(EpisodeError, match="already started"):
         runner.start(1, np.zeros(6))

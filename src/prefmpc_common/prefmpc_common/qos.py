@@ -1,30 +1,12 @@
-"""Names and QoS profiles of the prefmpc graph's topics and services, shared by every node.
+"""The QoS profiles of the graph's topics, shared by every node.
 
-One place so that publishers and subscribers always agree: a QoS mismatch in ROS 2 fails
-silently (no match, no data), and a topic renamed in one node only would do the same.
+A QoS mismatch in ROS 2 fails silently (no match, no data), so each kind of topic has one
+profile here and every publisher and subscriber of it uses that one.
 """
 
 from __future__ import annotations
 
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
-
-STATE_TOPIC = "/plant/state"
-EPISODE_TOPIC = "/plant/episode"
-CONTROL_TOPIC = "/mpc/control"
-THETA_TOPIC = "/mpc/theta"
-THETA_STATUS_TOPIC = "/mpc/theta_status"
-PLANT_STATUS_TOPIC = "/plant/status"
-LEARNER_STATUS_TOPIC = "/learner/status"
-PENDING_TOPIC = "/prefmpc/pending"
-CLOCK_TOPIC = "/clock"
-RESET_SERVICE = "/plant/reset"
-COMPARE_SERVICE = "/prefmpc/compare"
-ANSWER_SERVICE = "/prefmpc/answer"
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 # States and controls: every one matters in lockstep (the loop waits for it), so reliable, with a
 # queue deep enough for a realtime burst.
@@ -43,12 +25,7 @@ LATCHED_QOS = QoSProfile(
 )
 # Pending preference queries: one PendingSet message holds all of them, so the latest message is
 # the current state, and a late web page or labeller gets exactly that one.
-PENDING_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+PENDING_QOS = LATCHED_QOS
 # /clock: rclpy's time source subscribes best effort, depth 1; reliable publishing is compatible.
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -1,0 +1,110 @@
+"""Configuration dataclasses as the one schema: their fields become node parameters, command
+flags and launch arguments, so a field added to a dataclass is configurable everywhere at once.
+
+Plain Python (no rclpy): the commands and the launch file use it without a ROS context;
+`prefmpc_common.node.declare_config` declares the same fields as node parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Iterable, Mapping
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+SCALARS = (bool, int, float, str)
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """One field of a configuration dataclass: its name, default and description.
+
+    ``default`` is as ROS parameters and YAML take it (a tuple as a list); ``kind`` is its type,
+    ``item`` the element type of a list.
+    """
+
+    name: str
+    default: Any
+    kind: type
+    item: type | None
+    description: str
+
+    def coerce(self, value: Any) -> Any:
+        """`value` (from YAML, a flag or a parameter) as the dataclass field holds it."""
+        if self.kind is tuple:
+            return tuple(self.item(v) for v in value)
+        if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)  # YAML's 1 for a float field
+        return value
+
+    def parse(self, text: str) -> Any:
+        """A command-line value: a comma list for a list field."""
+        if self.kind is tuple:
+            return tuple(self.item(v) for v in text.split(",") if v.strip())
+        return self.kind(text)
+
+
+def settings(
+    cls: type, descriptions: Mapping[str, str], skip: Iterable[str] = ()
+) -> tuple[Setting, ...]:
+    """The fields of the dataclass `cls` but `skip`, described by `descriptions` (a field
+    without one is described by its name, so that a new field is configurable at once)."""
+    skipped = set(skip)
+    result = []
+    for f in dataclasses.fields(cls):
+        if f.name in skipped or not f.init:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(default, tuple):
+            item = type(default[0]) if default else str
+            kind, ros_default = tuple, list(default)
+        elif isinstance(default, SCALARS):
+            item, kind, ros_default = None, type(default), default
+        else:
+            raise TypeError(f"{cls.__name__}.{f.name}: {type(default).__name__} is no parameter")
+        text = descriptions.get(f.name, f"{cls.__name__}.{f.name}")
+        result.append(Setting(f.name, ros_default, kind, item, text))
+    return tuple(result)
+
+
+def build(cls: type[T], schema: Iterable[Setting], values: Mapping[str, Any], **fixed: Any) -> T:
+    """An instance of `cls` from the `values` of its settings (missing ones: the defaults)."""
+    given = {s.name: s.coerce(values[s.name]) for s in schema if s.name in values}
+    return cls(**given, **fixed)
+
+
+def as_dict(config: Any) -> dict[str, Any]:
+    """A configuration dataclass as JSON takes it (tuples as lists)."""
+    return {
+        k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()
+    }
+
+
+def add_flags(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    schema: Iterable[Setting],
+    flags: Mapping[str, str] | None = None,
+) -> None:
+    """A flag per setting, ``--name-with-dashes`` (or ``--flags[name]``), default None: a flag
+    that was not given overrides nothing (see `given`)."""
+    flags = flags or {}
+    for s in schema:
+        flag = "--" + flags.get(s.name, s.name).replace("_", "-")
+        shown = ",".join(map(str, s.default)) if s.kind is tuple else s.default
+        text = f"{s.description} [{shown}]".replace("%", "%%")
+        if s.kind is bool:
+            parser.add_argument(
+                flag, dest=s.name, action=argparse.BooleanOptionalAction, default=None, help=text
+            )
+        else:
+            metavar = "A,B,.." if s.kind is tuple else s.kind.__name__.upper()
+            parser.add_argument(
+                flag, dest=s.name, type=s.parse, default=None, metavar=metavar, help=text
+            )
+
+
+def given(args: argparse.Namespace, schema: Iterable[Setting]) -> dict[str, Any]:
+    """The settings that the user passed as flags, as ROS parameters take them (lists)."""
+    values = {s.name: getattr(args, s.name, None) for s in schema}
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in values.items() if v is not None}

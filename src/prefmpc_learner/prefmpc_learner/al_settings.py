@@ -1,0 +1,60 @@
+"""`ALConfig` as settings: the learner's parameters, `prefmpc run`'s and `prefmpc experiment`'s
+flags, the launch file's arguments, all derived from the dataclass's fields.
+
+A field added to ALConfig is a parameter and a flag at once; its description here (without
+one it is described by its name) and, for a public flag name other than the field's, FLAGS.
+"""
+
+from __future__ import annotations
+
+from prefmpc_common.config import settings
+from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.strategies import STRATEGIES
+
+DESCRIPTIONS = {
+    "n_controllers": "|C^0|: random diagonal controllers",
+    "n_initial": "|D^0|: labelled pairs before the first iteration",
+    "n_pool": "unlabelled pool pairs",
+    "n_eval": "evaluation states",
+    "iterations": "AL iterations M",
+    "n_k": "pairs labelled per iteration (n_k)",
+    "horizon": "MPC prediction horizon N [steps]",
+    "n_steps": "closed-loop steps of every episode",
+    "diversity": "D^k of the acquisition: Dp+d, Dp, d, Dp*d or 1",
+    "seed": "seed of the whole run",
+    "eps": "settling band |y| <= eps [output units]",
+    "c0_log10_range": "log10 range of C^0's diagonal entries",
+    "qs_candidates": "query synthesis: candidate states drawn for the farthest-point choice",
+    "diagonal": "paper recipe: learn diagonal Q, R, P",
+    "reg": "paper recipe: penalty weight on the factors",
+    "adam_steps": "paper recipe: Adam steps per fit",
+    "lr": "paper recipe: Adam learning rate",
+    "lbfgs_maxiter": "paper recipe: L-BFGS-B iterations",
+    "recipe": "how theta is learned: paper or prefmpc",
+    "acquisition": "pool score: ud (U x D^k) or bald (prefmpc only)",
+    "qs_x0": "query-synthesis state: farthest, uniform or uncertain (prefmpc only)",
+    "qs_x0_candidates": "uncertain QS: uniform states tried",
+    "rho_grid": "prefmpc recipe: penalty weights chosen from by cross-validation",
+    "cv_folds": "prefmpc recipe: cross-validation folds",
+    "ensemble": "bald: bootstrap fits of the ensemble",
+    "terminal": "prefmpc recipe: terminal cost, dare or learned",
+    "floor_labels": "prefmpc recipe: eigenvalue floor of Q, R is this over the labels",
+    "matrices": "prefmpc recipe: diagonal or full matrices",
+    "penalty": "prefmpc recipe: ridge or trace penalty",
+}
+FLAGS = {
+    "n_controllers": "controllers",
+    "n_initial": "initial_size",
+    "n_pool": "pool_size",
+    "n_eval": "eval_states",
+    "n_k": "batch",
+    "n_steps": "steps",
+}
+"""Flag names (``--controllers``) of the fields whose names read worse on a command line."""
+
+AL_SETTINGS = settings(ALConfig, DESCRIPTIONS, skip=("strategies",))
+"""Every ALConfig field but ``strategies`` (the learner runs one strategy: its ``strategy``)."""
+GRAPH_STRATEGIES = tuple(s for s in STRATEGIES if s != "full")
+"""The strategies a graph run can take (``full`` labels every pair: an experiment's reference)."""
+DEFAULT_STRATEGY = "pool"
+"""The learner's ``strategy`` when none is given."""
