@@ -57,6 +57,25 @@ def test_every_alconfig_field_is_a_flag_and_a_described_parameter():
     assert all(getattr(args, s.name) is True for s in AL_SETTINGS if s.kind is bool)
 
 
+def test_the_light_subcommands_start_without_jax():
+    """`prefmpc label` and the others build only their own options: run's and experiment's
+    come from ALConfig, whose module imports JAX."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from prefmpc_bringup.cli import build_parser\n"
+        "build_parser(['label', '--list'])\n"
+        "print('jax' in sys.modules, 'prefmpc_learner.experiment' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False False"
+    assert (
+        "--rho-grid" in build_parser(["run"])._subparsers._actions[1].choices["run"].format_help()
+    )
+
+
 def test_a_malformed_set_is_refused():
     from prefmpc_bringup.run_cli import overrides
 

@@ -33,11 +33,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-TOPICS = [
-    "/plant/state", "/mpc/control", "/mpc/theta", "/mpc/theta_status", "/plant/status",
-    "/learner/status", "/prefmpc/pending", "/clock", "/plant/reset/_service_event",
-    "/prefmpc/compare/_service_event", "/prefmpc/answer/_service_event",
-]  # fmt: skip
+from prefmpc_bringup.launch_args import learner_arguments, ros2bag_command, split_overrides
+from prefmpc_bringup.params_file import shared
 
 
 def shutdown_after(name: str, restarts: int):
@@ -61,8 +58,11 @@ def shutdown_after(name: str, restarts: int):
 
 
 def nodes(context):
-    params = str(Path(get_package_share_directory("prefmpc_bringup")) / "config" / "graph.yaml")
+    graph_yaml = Path(get_package_share_directory("prefmpc_bringup")) / "config" / "graph.yaml"
     arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
+    given = {name: arg(name) for name, _ in learner_arguments()}
+    everyone, own = split_overrides(given, shared(graph_yaml))  # a shared value: for every node
+    params = [str(graph_yaml), everyone]
     out = Path(arg("out"))
     labeler = arg("labeler")
     restarts, delay = int(arg("max_restarts")), float(arg("respawn_delay"))
@@ -72,32 +72,29 @@ def nodes(context):
         executable="learner",
         name="learner",
         parameters=[
-            params,
+            *params,
             {
-                "strategy": arg("strategy"),
-                "iterations": int(arg("iterations")),
-                "seed": int(arg("seed")),
+                **own,
                 "output_dir": str(out),
                 "theta_subscribers": 1 if arg("record") == "none" else 2,
-                "label_timeout": 0.0,
                 "resume": arg("resume").lower() in ("true", "1"),
             },
         ],
     )
     supervised = [  # (name, action): respawned, then the launch ends
         ("plant", Node(package="prefmpc_plant", executable="plant", name="plant",
-                       parameters=[params], **respawned)),
-        ("mpc", Node(package="prefmpc_mpc", executable="mpc", name="mpc", parameters=[params],
+                       parameters=params, **respawned)),
+        ("mpc", Node(package="prefmpc_mpc", executable="mpc", name="mpc", parameters=params,
                      **respawned)),
     ]  # fmt: skip
     if labeler == "human":
         store = {"store": str(out / "human_queries.jsonl")}
         human = Node(package="prefmpc_human", executable="human", name="human",
-                     parameters=[store], **respawned)  # fmt: skip
+                     parameters=[*params, store], **respawned)  # fmt: skip
         supervised.append(("human", human))
     else:
         oracle = Node(package="prefmpc_learner", executable="oracle", name="oracle",
-                      parameters=[params], **respawned)  # fmt: skip
+                      parameters=params, **respawned)  # fmt: skip
         supervised.append(("oracle", oracle))
     required = [("learner", learner)]  # its exit ends the launch: done, failed or killed
     # A recorder cannot reopen its bag folder, nor `ros2 bag record` (it refuses an existing
@@ -105,10 +102,10 @@ def nodes(context):
     # OUT/bag.restart<N>).
     if arg("record") == "recorder":
         recorder = Node(package="prefmpc_bringup", executable="recorder", name="recorder",
-                        parameters=[params, {"output": str(out / "bag")}])  # fmt: skip
+                        parameters=[*params, {"output": str(out / "bag")}])  # fmt: skip
         required.append(("recorder", recorder))
     elif arg("record") == "ros2bag":
-        bag = ["ros2", "bag", "record", "-s", "mcap", "-o", str(out / "bag"), *TOPICS]
+        bag = ros2bag_command(out / "bag")
         required.append(("ros2 bag record", ExecuteProcess(cmd=bag)))
     actions = []
     for group, allowed in ((supervised, restarts), (required, 0)):
@@ -124,9 +121,10 @@ def nodes(context):
 def generate_launch_description() -> LaunchDescription:
     return LaunchDescription(
         [
-            DeclareLaunchArgument("strategy", default_value="pool"),
-            DeclareLaunchArgument("iterations", default_value="20"),
-            DeclareLaunchArgument("seed", default_value="0"),
+            *(
+                DeclareLaunchArgument(name, default_value="", description=text)
+                for name, text in learner_arguments()
+            ),
             DeclareLaunchArgument("out", default_value="out/run"),
             DeclareLaunchArgument("labeler", default_value="oracle"),
             DeclareLaunchArgument("record", default_value="recorder"),

@@ -86,8 +86,8 @@ def add_flags(
     schema: Iterable[Setting],
     flags: Mapping[str, str] | None = None,
 ) -> None:
-    """A flag per setting, ``--name-with-dashes`` (or ``--flags[name]``), default None: a flag
-    that was not given overrides nothing (see `given`)."""
+    """A flag per setting, ``--name-with-dashes`` (or ``--flags[name]``); a flag that was not
+    given sets nothing (see `given`), so the defaults stay where the dataclass has them."""
     flags = flags or {}
     for s in schema:
         flag = "--" + flags.get(s.name, s.name).replace("_", "-")
@@ -95,12 +95,21 @@ def add_flags(
         text = f"{s.description} [{shown}]".replace("%", "%%")
         if s.kind is bool:
             parser.add_argument(
-                flag, dest=s.name, action=argparse.BooleanOptionalAction, default=None, help=text
+                flag,
+                dest=s.name,
+                action=argparse.BooleanOptionalAction,
+                default=argparse.SUPPRESS,
+                help=text,
             )
         else:
             metavar = "A,B,.." if s.kind is tuple else s.kind.__name__.upper()
             parser.add_argument(
-                flag, dest=s.name, type=s.parse, default=None, metavar=metavar, help=text
+                flag,
+                dest=s.name,
+                type=s.parse,
+                default=argparse.SUPPRESS,
+                metavar=metavar,
+                help=text,
             )
 
 

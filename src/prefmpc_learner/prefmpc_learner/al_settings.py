@@ -34,7 +34,10 @@ DESCRIPTIONS = {
     "acquisition": "pool score: ud (U x D^k) or bald (prefmpc only)",
     "qs_x0": "query-synthesis state: farthest, uniform or uncertain (prefmpc only)",
     "qs_x0_candidates": "uncertain QS: uniform states tried",
-    "rho_grid": "prefmpc recipe: penalty weights chosen from by cross-validation",
+    "rho_rule": "prefmpc recipe: the penalty weight rho, scaled (rho_scale x the features' mean "
+    "square) or cv (cross-validated log-likelihood of the labels)",
+    "rho_scale": "prefmpc recipe: rho / mean squared feature difference (rho_rule scaled)",
+    "rho_grid": "prefmpc recipe: penalty weights chosen from by cross-validation (rho_rule cv)",
     "cv_folds": "prefmpc recipe: cross-validation folds",
     "ensemble": "bald: bootstrap fits of the ensemble",
     "terminal": "prefmpc recipe: terminal cost, dare or learned",

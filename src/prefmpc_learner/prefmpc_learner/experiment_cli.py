@@ -1,7 +1,7 @@
 """``prefmpc experiment``: the paper's Section 4 experiment over many seeds (no ROS).
 
-Only argparse at import time (the ``prefmpc`` command builds every subparser at start);
-`main` imports `prefmpc_learner.experiment`, which does the work. Also runnable alone:
+The learning options are ALConfig's fields (`prefmpc_learner.al_settings`); `main` imports
+`prefmpc_learner.experiment`, which does the work. Also runnable alone:
 ``python -m prefmpc_learner.experiment_cli --seeds 0-9 --out DIR``.
 """
 
@@ -9,6 +9,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+from prefmpc_common.config import add_flags, build, given
+from prefmpc_learner.al_settings import AL_SETTINGS, FLAGS
+
+EXPERIMENT_LISTS = ("seed", "recipe", "diversity")
+"""ALConfig fields that the experiment varies over its own lists (--seeds, --recipes, ...)."""
+OPTIONS = tuple(s for s in AL_SETTINGS if s.name not in EXPERIMENT_LISTS)
+"""The ALConfig fields that are options of the experiment."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +32,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="comma list of paper (the paper's Section 4 recipe) and prefmpc (certified fit, "
         "label-only choices, stabilizing theta); every strategy runs under each",
     )
-    parser.add_argument("--iterations", type=int, default=20, help="AL iterations")
     parser.add_argument(
         "--strategies",
         default="random,pool,qs,full",
@@ -49,41 +56,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="Bradley-Terry noise: P(first preferred) = sigmoid(beta * settling-time difference)",
     )
     parser.add_argument(
-        "--acquisition",
-        default="auto",
-        help="prefmpc's pool score: auto (margin), ud (U x D^k), margin (U alone) or bald",
-    )
-    parser.add_argument(
-        "--qs-x0",
-        default="auto",
-        help="prefmpc's query-synthesis state: auto (uncertain), farthest (eq:greedy_dist), "
-        "uniform or uncertain (by expected information gain)",
-    )
-    parser.add_argument("--terminal", default="dare", help="prefmpc terminal cost: dare or learned")
-    parser.add_argument(
-        "--rho-rule",
-        default="scaled",
-        help="prefmpc regularization weight: scaled (rho-scale x the features' mean square) or "
-        "cv (cross-validated log-likelihood of the labels)",
-    )
-    parser.add_argument(
-        "--rho-scale", type=float, default=3e-5, help="rho / mean squared feature difference"
-    )
-    parser.add_argument(
-        "--diagonal",
-        action="store_true",
-        help="learn diagonal Q, R, P (an option to compare; the paper learns full matrices)",
-    )
-    parser.add_argument(
         "--jobs",
         type=int,
         default=None,
         help="worker processes (default: os.cpu_count(); 1 = in this process)",
     )
-    parser.add_argument("--controllers", type=int, default=10, help="|C^0|")
-    parser.add_argument("--initial-size", type=int, default=20, help="|D^0| (labeled pairs)")
-    parser.add_argument("--pool-size", type=int, default=280, help="unlabeled pool pairs")
-    parser.add_argument("--eval-states", type=int, default=10, help="evaluation states")
     parser.add_argument("--test-states", type=int, default=200, help="held-out test states")
     parser.add_argument(
         "--curve-states",
@@ -92,13 +69,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the first this many test states evaluate every theta^k (test curves, labels to "
         "a target)",
     )
-    parser.add_argument("--batch", type=int, default=1, help="labels per AL iteration (n_k)")
-    parser.add_argument("--horizon", type=int, default=30, help="MPC prediction horizon")
-    parser.add_argument("--steps", type=int, default=30, help="closed-loop steps N")
     parser.add_argument("--plant", default="oscillating_masses", help="plant name or YAML")
-    parser.add_argument("--adam-steps", type=int, default=1000, help="Adam steps per fit")
-    parser.add_argument("--lbfgs-maxiter", type=int, default=500, help="L-BFGS-B iterations")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_flags(
+        parser.add_argument_group(
+            "learning (ALConfig; the prefmpc recipe's options apply to its runs)"
+        ),
+        OPTIONS,
+        FLAGS,
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -120,31 +99,15 @@ def main(args: argparse.Namespace) -> int:
             n_test=args.test_states,
             n_curve=args.curve_states,
             plant=args.plant,
-            al=ALConfig(
-                n_controllers=args.controllers,
-                n_initial=args.initial_size,
-                n_pool=args.pool_size,
-                n_eval=args.eval_states,
-                iterations=args.iterations,
-                n_k=args.batch,
-                horizon=args.horizon,
-                n_steps=args.steps,
-                diagonal=args.diagonal,
-                adam_steps=args.adam_steps,
-                lbfgs_maxiter=args.lbfgs_maxiter,
-                recipe="prefmpc",  # the options below are prefmpc's; see ExperimentConfig
-                acquisition=args.acquisition,
-                qs_x0=args.qs_x0,
-                terminal=args.terminal,
-                rho_rule=args.rho_rule,
-                rho_scale=args.rho_scale,
-            ),
+            # recipe: the options are prefmpc's; each run sets its own (ExperimentConfig)
+            al=build(ALConfig, OPTIONS, given(args, OPTIONS), recipe="prefmpc"),
         )
+        al = config.al
         if args.jobs is not None and args.jobs < 1:
             raise ValueError("--jobs must be >= 1")
-        if min(args.controllers, args.initial_size, args.eval_states, args.iterations) < 0:
+        if min(al.n_controllers, al.n_initial, al.n_eval, al.iterations) < 0:
             raise ValueError("sizes must be non-negative")
-        if args.controllers < 2 or args.initial_size < 1 or args.eval_states < 1:
+        if al.n_controllers < 2 or al.n_initial < 1 or al.n_eval < 1:
             raise ValueError("need --controllers >= 2, --initial-size >= 1, --eval-states >= 1")
     except ValueError as exc:
         print(f"prefmpc experiment: error: {exc}", file=sys.stderr)

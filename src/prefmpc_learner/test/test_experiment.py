@@ -3,7 +3,6 @@
 import argparse
 import json
 import math
-import sys
 
 import numpy as np
 import pytest
@@ -205,18 +204,24 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
     assert _run(["--acquisition", "nope", "--out", str(tmp_path)]) == 2
 
 
-def test_cli_module_is_light():
-    """Building the parser must not import JAX or the experiment (the prefmpc command)."""
-    import subprocess
+def test_every_alconfig_field_but_the_experiments_lists_is_an_option():
+    import argparse
 
-    code = (
-        "import argparse, sys\n"
-        "from prefmpc_learner import experiment_cli\n"
-        "experiment_cli.add_arguments(argparse.ArgumentParser())\n"
-        "print(any(m in sys.modules for m in ('jax', 'numpy', 'prefmpc_learner.experiment')))\n"
+    from prefmpc_common.config import given
+    from prefmpc_learner.al_settings import AL_SETTINGS
+
+    parser = argparse.ArgumentParser()
+    experiment_cli.add_arguments(parser)
+    args = parser.parse_args(["--out", "x", "--controllers", "4", "--cv-folds", "3",
+                              "--rho-grid", "0.1,1", "--diagonal"])  # fmt: skip
+    assert given(args, experiment_cli.OPTIONS) == {
+        "n_controllers": 4, "cv_folds": 3, "rho_grid": [0.1, 1.0], "diagonal": True
+    }  # fmt: skip
+    options = {a.dest for a in parser._actions}
+    assert {s.name for s in AL_SETTINGS} - {s.name for s in experiment_cli.OPTIONS} == set(
+        experiment_cli.EXPERIMENT_LISTS
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert {s.name for s in experiment_cli.OPTIONS} <= options
 
 
 def test_one_seed_tables_say_no_ci(tmp_path):

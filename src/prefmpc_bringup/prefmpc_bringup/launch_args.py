@@ -1,0 +1,34 @@
+"""What graph.launch.py derives from the configuration schema, importable without `launch`:
+the learner's launch arguments (every ALConfig field) and the `ros2 bag record` command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from prefmpc_common.names import RECORDED_TOPICS
+from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
+
+
+def learner_arguments() -> list[tuple[str, str]]:
+    """(name, description) of each learner launch argument; an argument left empty ("") keeps
+    the parameter file's value, as `prefmpc run` does with a flag not given."""
+    strategy = ("strategy", f"one of {GRAPH_STRATEGIES} [{DEFAULT_STRATEGY}]")
+    return [strategy, *((s.name, f"{s.description} [{s.default}]") for s in AL_SETTINGS)]
+
+
+def split_overrides(
+    values: dict[str, str], shared: set[str]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The launch arguments that were given (YAML values), as the parameters of every node (the
+    ones the parameter file shares under /**) and the learner's own."""
+    given = {name: yaml.safe_load(text) for name, text in values.items() if text != ""}
+    everyone = {k: v for k, v in given.items() if k in shared}
+    return everyone, {k: v for k, v in given.items() if k not in shared}
+
+
+def ros2bag_command(out: Path) -> list[str]:
+    """`ros2 bag record` of every topic a recording of the graph holds."""
+    return ["ros2", "bag", "record", "-s", "mcap", "-o", str(out), *RECORDED_TOPICS]
