@@ -31,7 +31,7 @@ def test_colcon_build_installs_every_package_and_the_node_scripts():
     install = WS / "install"
     assert (install / "setup.sh").is_file()
     assert (install / "prefmpc_bringup" / "lib" / "prefmpc_bringup" / "prefmpc").is_file()
-    packages = ("plant", "mpc", "learner", "human", "analysis", "bringup")
+    packages = ("common", "plant", "mpc", "learner", "human", "analysis", "bringup")
     for name in (f"prefmpc_{p}" for p in packages):
         marker = install / name / "share" / "ament_index" / "resource_index" / "packages" / name
         assert marker.is_file()

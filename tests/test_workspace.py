@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ast
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +14,7 @@ from catkin_pkg.package import parse_package
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {
     "prefmpc_msgs": "ament_cmake",
+    "prefmpc_common": "ament_python",
     "prefmpc_plant": "ament_python",
     "prefmpc_mpc": "ament_python",
     "prefmpc_learner": "ament_python",
@@ -40,6 +43,39 @@ def test_package_manifests_are_format_3_and_valid():
         if build_type == "ament_python":
             assert (ROOT / "src" / name / "resource" / name).is_file()
             assert f"$base/lib/{name}" in (ROOT / "src" / name / "setup.cfg").read_text()
+
+
+# What a manifest names of what a package's modules import: ROS packages and prefmpc's own
+# (the Python libraries come with the venv, or with rosdep keys that name no module).
+ROS_MODULE = re.compile(
+    r"^(prefmpc_\w+|rclpy|\w+_msgs|\w+_interfaces|ament_index_python|launch\w*)$"
+)
+MODULE_TEXT = re.compile(r"^(prefmpc_[a-z]+)\.\w+")  # "prefmpc_mpc.mpc_node:MPCNode", importlib
+
+
+def imported_packages(package: str) -> set[str]:
+    """Top-level ROS and prefmpc packages that the package's modules (not its tests) import,
+    by an import statement or by name for importlib."""
+    found = set()
+    for path in (ROOT / "src" / package).rglob("*.py"):
+        if "test" in path.relative_to(ROOT / "src" / package).parts or path.name == "setup.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found.update(alias.name.split(".")[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                found.add(node.module.split(".")[0])
+            elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+                found.update(MODULE_TEXT.findall(node.value))
+    return {name for name in found if ROS_MODULE.match(name)} - {package}
+
+
+def test_every_manifest_declares_exactly_the_ros_packages_its_modules_import():
+    for name, build_type in PACKAGES.items():
+        if build_type != "ament_python":
+            continue
+        declared = {d.name for d in parse_package(ROOT / "src" / name / "package.xml").exec_depends}
+        assert {d for d in declared if ROS_MODULE.match(d)} == imported_packages(name), name
 
 
 def test_ros_traffic_is_isolated_per_test_process():

@@ -7,11 +7,10 @@
   <maintainer email="maintainers@prefmpc.dev">prefmpc maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>prefmpc_common</exec_depend>
+  <exec_depend>prefmpc_learner</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>prefmpc_msgs</exec_depend>
-  <exec_depend>prefmpc_plant</exec_depend>
-  <exec_depend>prefmpc_learner</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pandas</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
@@ -19,7 +18,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>prefmpc_bringup</test_depend>
+  <!-- the tests write recordings with prefmpc_bringup's BagWriter; not a test_depend: bringup
+       depends on this package (its prefmpc command), and colcon refuses a cycle -->
 
   <export>
     <build_type>ament_python</build_type>

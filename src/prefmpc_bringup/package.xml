@@ -7,16 +7,22 @@
   <maintainer email="maintainers@prefmpc.dev">prefmpc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>prefmpc_common</exec_depend>
   <exec_depend>prefmpc_msgs</exec_depend>
   <exec_depend>prefmpc_plant</exec_depend>
   <exec_depend>prefmpc_mpc</exec_depend>
   <exec_depend>prefmpc_learner</exec_depend>
+  <exec_depend>prefmpc_human</exec_depend>
+  <exec_depend>prefmpc_analysis</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

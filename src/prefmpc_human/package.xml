@@ -7,11 +7,12 @@
   <maintainer email="maintainers@prefmpc.dev">prefmpc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>prefmpc_common</exec_depend>
   <exec_depend>prefmpc_msgs</exec_depend>
   <exec_depend>prefmpc_plant</exec_depend>
   <exec_depend>prefmpc_learner</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- from PyPI (no rosdep keys): starlette, uvicorn, plotly (its bundled plotly.min.js), plotext -->
 

@@ -7,17 +7,20 @@
   <maintainer email="maintainers@prefmpc.dev">prefmpc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>prefmpc_common</exec_depend>
   <exec_depend>prefmpc_msgs</exec_depend>
   <exec_depend>prefmpc_plant</exec_depend>
   <exec_depend>prefmpc_mpc</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-jax-pip</exec_depend>
   <exec_depend>python3-threadpoolctl</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-tabulate</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
