@@ -232,7 +232,7 @@ def admm_flops(mpc: MPC) -> dict[str, float]:
     vector operations over n + m; a check needs P x (upper triangle, each entry used twice),
     A x, A'y and the norms."""
     n, m = mpc.n_variables, mpc.n_constraints
-    nnz_a = mpc._A_csc.nnz
+    nnz_a = mpc.qp.A_csc.nnz
     nnz_l = n * (n - 1) // 2 + nnz_a
     nnz_p = n * (n + 1) // 2
     iteration = 4 * nnz_l + 2 * (n + m) + 20 * (n + m)

@@ -6,15 +6,15 @@ active-set polish) costs 60-150 us of Python and OSQP per tick. Without state bo
 QP is min 0.5 U'PU + (F2 x)'U on the input box, and its exact minimiser is, for a given active
 set (which inputs sit on which bound), an affine function of x. So all members advance together:
 
-* per theta, :class:`BatchMPC` builds P = 2H and F2 from :func:`prediction_matrices` with
-  exactly the operations of ``MPC._hessian_values`` (bit-identical QP data);
+* per theta, :class:`BatchMPC` builds P = 2H and F2 with `prefmpc_mpc.qp.condensed_qp`, as
+  the per-step MPC does (bit-identical QP data);
 * every active set met gets one dense solve with P restricted to its free inputs (bit for bit
-  the solve of ``MPC._region``; new sets of a tick are solved together) and its affine law is
+  the solve of ``BoxQP._region``; new sets of a tick are solved together) and its affine law is
   cached by region id, with the id of its set shifted by one stage (the next tick's guess);
 * a tick gathers each member's law, evaluates it (one stacked matmul over members) and checks
   KKT exactly, vectorized: free inputs inside the box, bounded ones with multipliers of the right
   sign. A member whose guess fails does primal-dual active-set iterations (Hintermueller, Ito,
-  Kunisch 2002: the rule of ``MPC._active_set``) together with the other failing members, up to
+  Kunisch 2002: the rule of `prefmpc_mpc.active_set`) together with the other failing members, up to
   ``max_iter`` law evaluations;
 * then, rescue stages: the sets certified at this tick by its nearest members (evaluations
   only, then PDAS from the nearest's), and batched ADMM on the Jacobi-scaled QP (every member
@@ -42,10 +42,11 @@ from typing import Any
 
 import numpy as np
 
-from prefmpc_mpc.mpc import DEFAULT_HORIZON, MPC, _shift_index, prediction_matrices
+from prefmpc_mpc.mpc import DEFAULT_HORIZON, MPC
+from prefmpc_mpc.qp import condensed_qp, prediction_matrices, shift_index
 from prefmpc_mpc.theta import Theta
 
-__all__ = ["BatchMPC", "BatchRollout", "condensed_qp"]
+__all__ = ["BatchMPC", "BatchRollout"]
 
 BATCH_ACTIVE_SET_MAX_ITER = 8
 """Law evaluations per member and tick from its guess (the shifted set, or all inputs free on
@@ -76,31 +77,6 @@ MAX_DONORS = 1024
 
 _PARKED = 0  # region id of the zero law: members that fell back idle on it at x = 0
 _ALL_FREE = 1  # region id of the unconstrained law: the cold-start guess
-
-
-def condensed_qp(
-    Phi: np.ndarray, Gamma: np.ndarray, theta: Theta, horizon: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """(P, F2) of the condensed QP 0.5 U'PU + (F2 x)'U, P = 2H, F2 = 2 Gamma' Qbar Phi.
-
-    The same operations, in the same order, as ``MPC._hessian_values`` (condensed), so the QP
-    data is bit-identical to the per-step MPC's and so are the solves of each active set.
-    """
-    Q, R, P = theta.symmetrized()
-    N = horizon
-    nx = Phi.shape[1]
-    nu = Gamma.shape[1] // N
-    G3 = Gamma.reshape(N + 1, nx, -1)
-    Phi3 = Phi.reshape(N + 1, nx, nx)
-    QG = np.concatenate([Q @ G3[:N], (P @ G3[N])[None]]).reshape((N + 1) * nx, -1)
-    QPhi = np.concatenate([Q @ Phi3[:N], (P @ Phi3[N])[None]]).reshape(-1, nx)
-    H = Gamma.T @ QG
-    Hb = H.reshape(N, nu, N, nu)
-    k = np.arange(N)
-    Hb[k, :, k, :] += R
-    H = 0.5 * (H + H.T)
-    F2 = np.ascontiguousarray(2.0 * (Gamma.T @ QPhi))
-    return 2.0 * H, F2
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,7 +190,7 @@ class BatchMPC:
         self._c_lo = c * self._u_lo
         self._mid = 0.5 * (self._u_hi + self._u_lo)
         self._rad = 0.5 * (self._u_hi - self._u_lo)
-        self._shift = _shift_index([(0, nu, N)], n)
+        self._shift = shift_index([(0, nu, N)], n)
         self._mpc: MPC | None = None
         self._solved = 0  # reduced solves done (cache misses), for the statistics
         self._clear()

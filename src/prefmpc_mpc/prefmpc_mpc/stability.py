@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from prefmpc_mpc.mpc import prediction_matrices
+from prefmpc_mpc.qp import prediction_matrices
 from prefmpc_mpc.theta import Theta
 
 __all__ = [

@@ -10,8 +10,9 @@ import scipy.optimize
 
 from prefmpc_learner.strategies import random_diagonal_theta
 from prefmpc_learner.trajectory import BatchTrajectories, Trajectory, simulate, simulate_batch
-from prefmpc_mpc.batch import BatchMPC, condensed_qp
-from prefmpc_mpc.mpc import MPC, prediction_matrices
+from prefmpc_mpc.batch import BatchMPC
+from prefmpc_mpc.mpc import MPC
+from prefmpc_mpc.qp import condensed_qp, prediction_matrices
 from prefmpc_mpc.theta import Theta
 from prefmpc_plant.model import oscillating_masses
 
@@ -83,12 +84,12 @@ def test_qp_data_is_the_mpcs_bit_for_bit(plant):
         theta = _theta(kind, rng)
         P, F2 = condensed_qp(Phi, Gamma, theta, N)
         mpc = MPC(plant, theta, N)
-        np.testing.assert_array_equal(P, mpc._Pd)
-        np.testing.assert_array_equal(F2, mpc._F2)
+        np.testing.assert_array_equal(P, mpc._box.P)
+        np.testing.assert_array_equal(F2, mpc._box.F2)
 
 
 def test_active_set_laws_are_the_mpcs_reduced_solves_bit_for_bit(plant):
-    """The stacked solves of new active sets equal MPC._region's arithmetic (HEAD: P restricted
+    """The stacked solves of new active sets equal BoxQP._region's arithmetic (HEAD: P restricted
     to the free inputs by np.ix_, rhs -(F2_free, P_free,fixed h_fixed), np.linalg.solve)."""
     rng = np.random.default_rng(1)
     for kind in KINDS:
