@@ -13,7 +13,9 @@ setup:
 run: setup
 	$(VENV)/bin/prefmpc run $(ARGS)
 
-test: setup
+test:
+	@python3 tools/check_browser.py
+	@$(BOOTSTRAP)
 	$(PY) -m pytest $(ARGS)
 
 faults: setup

@@ -88,3 +88,16 @@ def test_ros_traffic_is_isolated_per_test_process():
     )
     assert 1 <= mine <= 101
     assert int(other.stdout.strip()) != mine
+
+
+def test_make_test_says_first_what_to_install_for_the_browser_test(tmp_path):
+    import runpy
+
+    check = runpy.run_path(str(ROOT / "tools" / "check_browser.py"))["missing"]
+    assert check() is None  # this machine has them (.ci/run installs them)
+    line = check(tmp_path / "chromium", tmp_path / "chromedriver")
+    assert line.endswith("install them with: sudo apt-get install chromium chromium-driver")
+    assert "\n" not in line
+    makefile = (ROOT / "Makefile").read_text()
+    recipe = makefile.split("\ntest:\n", 1)[1].splitlines()
+    assert recipe[0].strip() == "@python3 tools/check_browser.py"  # before the 2-minute setup

@@ -31,6 +31,7 @@ from prefmpc_common import names, qos
 from prefmpc_common.durable_log import DurableLogError
 from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import spin_node
+from prefmpc_human.frontends import InboxAnswer, LabelView
 from prefmpc_human.messages import (
     choice_name,
     fill_response,
@@ -46,7 +47,7 @@ from prefmpc_human.pending import (
     Query,
 )
 from prefmpc_human.terminal import TerminalPrompt
-from prefmpc_human.web import WebAnswer, WebServer, WebState, is_loopback, new_token
+from prefmpc_human.web import WebServer, is_loopback, new_token
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
 from prefmpc_msgs.msg import LearnerStatus, PendingSet
@@ -97,8 +98,8 @@ class HumanNode(GraphNode):
         self.waiting: dict[str, list[Future]] = {}
         self.status: dict[str, Any] | None = None
         self.reminded: set[str] = set()
-        self.inbox: queue.SimpleQueue[WebAnswer] = queue.SimpleQueue()
-        self.page = WebState()
+        self.inbox: queue.SimpleQueue[InboxAnswer] = queue.SimpleQueue()
+        self.page = LabelView()
 
         self.pending_pub = self.create_publisher(PendingSet, names.PENDING_TOPIC, qos.PENDING_QOS)
         self.pending_revision = 0

@@ -15,7 +15,7 @@ from typing import Any, TextIO
 
 import plotext
 
-from prefmpc_human.web import ANSWER_WAIT, WebAnswer, WebState
+from prefmpc_human.frontends import ANSWER_WAIT, InboxAnswer, LabelView
 
 KEYS = {"1": "first", "l": "first", "2": "second", "r": "second", "t": "tie", "s": "skip"}
 HELP = "[1/l] left (first) better  [2/r] right (second) better  [t] tie/can't tell  [s] skip"
@@ -51,7 +51,7 @@ class TerminalPrompt:
 
     def __init__(
         self,
-        page: WebState,
+        page: LabelView,
         inbox: queue.SimpleQueue,
         read: Callable[[str], str] = input,
         out: TextIO = sys.stdout,
@@ -95,7 +95,7 @@ class TerminalPrompt:
 
     def send(self, query_id: str, choice: str, comment: str) -> tuple[bool, str]:
         verdict: concurrent.futures.Future = concurrent.futures.Future()
-        self.inbox.put(WebAnswer(query_id, choice, comment, "human:terminal", verdict))
+        self.inbox.put(InboxAnswer(query_id, choice, comment, "human:terminal", verdict))
         try:
             return verdict.result(timeout=ANSWER_WAIT)
         except concurrent.futures.TimeoutError:

@@ -27,10 +27,8 @@ import secrets
 import threading
 import time
 import urllib.parse
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import uvicorn
 from starlette.applications import Starlette
@@ -39,10 +37,10 @@ from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Stream
 from starlette.routing import Route
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from prefmpc_human.frontends import ANSWER_WAIT, InboxAnswer, LabelView
 from prefmpc_human.pending import CHOICES, MAX_COMMENT, MAX_QUERY_ID
 
 STATIC = Path(str(resources.files("prefmpc_human") / "static"))
-ANSWER_WAIT = 10.0  # seconds the page waits for the node's verdict on an answer
 MAX_BODY = 4096  # bytes of an answer request
 ANSWER_FIELDS = {"query_id", "choice", "comment"}
 TOKEN_PARAM, TOKEN_HEADER = "token", "x-prefmpc-token"
@@ -184,61 +182,12 @@ def parse_answer(body: bytes) -> tuple[str, str, str]:
     return query_id, choice, comment
 
 
-@dataclass
-class WebAnswer:
-    """An answer from a page or the terminal, with the Future the node settles with its verdict."""
-
-    query_id: str
-    choice: str
-    comment: str
-    source: str
-    verdict: concurrent.futures.Future  # result: (accepted, reason)
-
-
 def plotly_js() -> Path:
     """plotly.js as bundled in the plotly wheel: served locally, no CDN."""
     return Path(str(resources.files("plotly") / "package_data" / "plotly.min.js"))
 
 
-class WebState:
-    """The latest page state with a version, shared by the node thread and the web loop."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Condition()
-        self._state: dict[str, Any] = {"version": 0, "pending": [], "answered": []}
-        self._waiters: list[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = []
-
-    def publish(self, state: dict[str, Any]) -> None:
-        """Replace the state (any thread) and wake every page waiting for a change."""
-        with self._lock:
-            self._state = {**state, "version": self._state["version"] + 1}
-            waiters, self._waiters = self._waiters, []
-            self._lock.notify_all()
-        for loop, event in waiters:
-            loop.call_soon_threadsafe(event.set)
-
-    def get(self) -> dict[str, Any]:
-        with self._lock:
-            return self._state
-
-    def wait_changed(self, version: int) -> dict[str, Any]:
-        """The state once its version differs from `version` (blocks: threads other than loops)."""
-        with self._lock:
-            self._lock.wait_for(lambda: self._state["version"] != version)
-            return self._state
-
-    async def changed(self, version: int) -> dict[str, Any]:
-        """The state once its version differs from `version` (web loop only)."""
-        event = asyncio.Event()
-        with self._lock:
-            if self._state["version"] != version:
-                return self._state
-            self._waiters.append((asyncio.get_running_loop(), event))
-        await event.wait()
-        return self.get()
-
-
-def make_app(state: WebState, answers: queue.SimpleQueue, token: str | None = None) -> ASGIApp:
+def make_app(state: LabelView, answers: queue.SimpleQueue, token: str | None = None) -> ASGIApp:
     """The page, plotly.js, the state as JSON, its live stream, and the answer endpoint, behind
     the Guard (`token`: required on every request; None: loopback Host only)."""
     token_query = "" if token is None else f"?{TOKEN_PARAM}={urllib.parse.quote(token)}"
@@ -275,7 +224,7 @@ def make_app(state: WebState, answers: queue.SimpleQueue, token: str | None = No
         except RefusedError as refusal:
             return refusal.response()
         verdict: concurrent.futures.Future = concurrent.futures.Future()
-        answers.put(WebAnswer(query_id, choice, comment, "human:web", verdict))
+        answers.put(InboxAnswer(query_id, choice, comment, "human:web", verdict))
         try:
             accepted, reason = await asyncio.wait_for(asyncio.wrap_future(verdict), ANSWER_WAIT)
         except TimeoutError:
@@ -302,7 +251,7 @@ class WebServer:
 
     def __init__(
         self,
-        state: WebState,
+        state: LabelView,
         answers: queue.SimpleQueue,
         host: str,
         port: int,

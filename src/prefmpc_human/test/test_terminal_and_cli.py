@@ -9,8 +9,8 @@ import threading
 
 from human_helpers import Learner, Spinner, human_node
 from prefmpc_human import label_cli
+from prefmpc_human.frontends import LabelView
 from prefmpc_human.terminal import TerminalPrompt, render
-from prefmpc_human.web import WebState
 from prefmpc_msgs.srv import Compare
 from ros_helpers import spin_until
 
@@ -34,7 +34,7 @@ def test_render_draws_both_sides_with_titles():
 
 
 def test_the_prompt_sends_the_typed_choice_and_comment_to_the_node_queue():
-    page, inbox, out = WebState(), queue.SimpleQueue(), io.StringIO()
+    page, inbox, out = LabelView(), queue.SimpleQueue(), io.StringIO()
     lines = iter(["?", "r too slow on the left"])
 
     def read(_prompt: str) -> str:

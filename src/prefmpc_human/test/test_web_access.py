@@ -13,11 +13,11 @@ import urllib.parse
 import pytest
 
 from human_helpers import human_node
+from prefmpc_human.frontends import LabelView
 from prefmpc_human.web import (
     MAX_BODY,
     MAX_COMMENT,
     WebServer,
-    WebState,
     check_token,
     is_loopback,
 )
@@ -31,7 +31,7 @@ class Page:
     def __init__(self, host: str = "127.0.0.1", token: str | None = None) -> None:
         self.answers: queue.SimpleQueue = queue.SimpleQueue()
         self.taken: list = []
-        self.server = WebServer(WebState(), self.answers, host, 0, token)
+        self.server = WebServer(LabelView(), self.answers, host, 0, token)
         self.url = self.server.start()
         self.port = urllib.parse.urlsplit(self.url).port
         self.origin = f"http://127.0.0.1:{self.port}"
@@ -213,7 +213,7 @@ def test_a_streamed_body_over_the_limit_is_refused(local_page):
 
 def test_binding_beyond_loopback_needs_a_token():
     with pytest.raises(ValueError, match="needs a token"):
-        WebServer(WebState(), queue.SimpleQueue(), "0.0.0.0", 0)
+        WebServer(LabelView(), queue.SimpleQueue(), "0.0.0.0", 0)
     for bad in ("short", "has space in it 0123", "x" * 129):
         with pytest.raises(ValueError, match="16-128 characters"):
             check_token(bad)

@@ -194,7 +194,7 @@ class ALLoop:
                     key=key,
                     theta=self.controllers[cid],
                     x0=self.states[sid],
-                    theta_version=self._versions.get(cid, -1),
+                    iteration=self._versions.get(cid, -1),
                     n_steps=self.config.n_steps,
                 )
             )

@@ -46,7 +46,6 @@ class StepSimulator:
                 task.x0,
                 task.n_steps,
                 name=task.key[0],
-                theta_version=task.theta_version,
             )
         return out
 
@@ -72,7 +71,6 @@ class BatchSimulator:
                 n_steps,
                 horizon=self.horizon,
                 name=cid,
-                theta_version=group[0].theta_version,
             )
             self.fallbacks += batch.n_fallback
             out.update({t.key: traj for t, traj in zip(group, batch.trajectories, strict=True)})

@@ -262,7 +262,7 @@ class LearnerNode(GraphNode):
         purpose = self.purpose(state_id)
         for attempt in range(1, self.max_attempts + 1):
             try:
-                version = await self.activate(controller, task.theta, task.theta_version)
+                version = await self.activate(controller, task.theta, task.iteration)
             except TimedOutError as exc:  # no MPC to acknowledge it: restarting, or gone
                 problem = f"found no MPC ({exc})"
                 self.count_rerun(controller, state_id, problem, attempt)

@@ -27,7 +27,8 @@ class SimTask:
     key: TrajKey
     theta: Theta
     x0: np.ndarray
-    theta_version: int
+    iteration: int
+    """The AL iteration k whose learned theta this is; -1 for a C^0 controller."""
     n_steps: int
 
 

@@ -24,7 +24,7 @@ def trajectory_message(traj: Trajectory, episode_id: int = 0) -> TrajectoryMsg:
         u=traj.u.ravel().tolist(),
         x0=traj.x0.tolist(),
         controller=traj.controller,
-        theta_version=max(traj.theta_version, 0),
+        theta_version=traj.theta_version,
         episode_id=episode_id,
     )
 

@@ -24,7 +24,8 @@ class Trajectory:
         x: states, shape (N+1, nx); ``x[0]`` is the initial state.
         u: inputs, shape (N, nu).
         controller: name of the state-feedback law that produced it.
-        theta_version: version of the learned theta behind the controller, -1 if none.
+        theta_version: the /mpc/theta version of the controls (the wire's convention: versions
+            start at 1, 0 = none, as in a direct simulation).
 
     The arrays are made read-only so that a cached trajectory cannot be altered by a consumer.
     Equality is identity (``eq=False``): compare arrays explicitly if needed.
@@ -33,7 +34,7 @@ class Trajectory:
     x: np.ndarray
     u: np.ndarray
     controller: str = ""
-    theta_version: int = -1
+    theta_version: int = 0
 
     def __post_init__(self) -> None:
         x = np.array(self.x, dtype=float)
@@ -63,7 +64,7 @@ def simulate(
     n_steps: int = 30,
     *,
     name: str | None = None,
-    theta_version: int = -1,
+    theta_version: int = 0,
 ) -> Trajectory:
     """Run ``n_steps`` of the closed loop x_{i+1} = plant.step(x_i, controller(x_i)) from ``x0``.
 
@@ -124,7 +125,7 @@ def simulate_batch(
     *,
     horizon: int = 30,
     name: str = "",
-    theta_version: int = -1,
+    theta_version: int = 0,
 ) -> BatchTrajectories:
     """The closed loops of the MPC with objective ``theta`` from every row of ``x0s`` (B, nx),
     ``n_steps`` each, solved together by `prefmpc_mpc.batch.BatchMPC` (one exact box QP per

@@ -99,7 +99,7 @@ def test_ask_tell_protocol(plant):
     req = loop.next_request()  # theta^0 trained: evaluation episodes
     assert isinstance(req, SimulateRequest)
     assert {t.key for t in req.tasks} == {("pool/k0/random", e) for e in problem.eval_states}
-    assert all(t.theta_version == 0 for t in req.tasks)
+    assert all(t.iteration == 0 for t in req.tasks)
     res = drive(loop, StepSimulator(plant, mpc), PreferenceFunction(plant.C))
     assert loop.done
     assert loop.next_request() is None

@@ -22,8 +22,10 @@ class EpisodeError(ValueError):
 class EpisodeRunner:
     """The state of the current episode of one plant.
 
-    Inputs outside the input box are saturated to it (an actuator limit); a non-finite input or
-    one of the wrong size is refused. `total_steps` counts steps over all episodes, so that sim
+    An input outside the input box is applied saturated to it, as an actuator applies its limit
+    (the MPC's inputs are inside the box already; a foreign publisher's are clipped, and the
+    episode's record holds the input as applied); a non-finite input or one of the wrong size is
+    refused with the reason. `total_steps` counts steps over all episodes, so that sim
     time (`total_steps * Ts`) is monotone across episodes. `states`, `inputs` and `versions`
     hold the episode so far (rows 0..step of states, 0..step-1 of the others).
     """
@@ -91,8 +93,9 @@ class EpisodeRunner:
         self.inputs = np.empty((self.n_steps, self.plant.nu))
         self.versions = np.zeros(self.n_steps, dtype=np.uint32)
 
-    def check_input(self, u: np.ndarray) -> np.ndarray:
-        """The input as applied: right size, finite, saturated to the input box."""
+    def applied_input(self, u: np.ndarray) -> np.ndarray:
+        """The input as the plant applies it: saturated to the input box (an actuator limit, not
+        a refusal); EpisodeError when it is not nu finite values."""
         u = np.asarray(u, dtype=float)
         if u.shape != (self.plant.nu,):
             raise EpisodeError(f"u must have {self.plant.nu} values, got {u.size}")
@@ -106,7 +109,7 @@ class EpisodeRunner:
         state."""
         if not self.active:
             raise EpisodeError("no active episode")
-        u = self.check_input(u)
+        u = self.applied_input(u)
         t = self.step
         self.inputs[t] = u
         self.versions[t] = theta_version

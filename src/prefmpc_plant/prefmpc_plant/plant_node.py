@@ -131,7 +131,7 @@ class PlantNode(GraphNode):
             if self.mode == "lockstep":
                 runner.advance(vector(msg.u), msg.theta_version)  # checks the input
             else:
-                self.pending = (runner.check_input(vector(msg.u)), msg.theta_version)
+                self.pending = (runner.applied_input(vector(msg.u)), msg.theta_version)
         except EpisodeError as exc:
             self.get_logger().error(f"control refused: {exc}")
             self.report(f"control refused: {exc}", DiagnosticStatus.ERROR)

@@ -44,11 +44,11 @@ def test_the_episode_record_holds_states_applied_inputs_and_theta_versions(runne
 
 def test_inputs_saturate_to_the_box_and_bad_inputs_are_refused(runner):
     runner.start(1, np.zeros(6))
-    np.testing.assert_array_equal(runner.check_input([5.0, -9.0]), [2.0, -2.0])
+    np.testing.assert_array_equal(runner.applied_input([5.0, -9.0]), [2.0, -2.0])
     with pytest.raises(EpisodeError, match="u must have 2 values, got 3"):
-        runner.check_input([0.0, 0.0, 0.0])
+        runner.applied_input([0.0, 0.0, 0.0])
     with pytest.raises(EpisodeError, match="non-finite"):
-        runner.check_input([np.nan, 0.0])
+        runner.applied_input([np.nan, 0.0])
 
 
 @pytest.mark.parametrize(
