@@ -8,6 +8,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from tabulate import tabulate
+
 
 def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
     """(fn(), wall seconds)."""
@@ -88,10 +90,7 @@ def table(figures: list[Figure]) -> str:
         met = {None: "-", True: "yes", False: "NO"}[f.met]
         base = _num(f.baseline, f.unit) + (f" ({f.baseline_name})" if f.baseline_name else "")
         rows.append((f.name, _num(f.value, f.unit), base, ratio, target, met))
-    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head))]
-    line = lambda r: " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))  # noqa: E731
-    out = [line(head), "-+-".join("-" * w for w in widths)]
-    out += [line(r) for r in rows]
+    out = [tabulate(rows, headers=head, tablefmt="presto", disable_numparse=True)]
     notes = [f"  {f.name}: {f.note}" for f in figures if f.note]
     return "\n".join(out + (["notes:", *notes] if notes else []))
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tabulate import tabulate
 
 from prefmpc_analysis.tables import Tables
 
@@ -167,17 +168,16 @@ def markdown(summary: dict[str, Any], figures: list[str]) -> str:
         f"{counts['episodes']} episodes ({counts['reruns']} reruns), {counts['ticks']} ticks, "
         f"{counts['labels']} labels from {counts['queries']} queries.",
         "",
-        "| k | labels | loss | eval settling | mean | max |",
-        "| --- | --- | --- | --- | --- | --- |",
     ]
+    rows = []
     for h in summary["history"]:
         settling = h["eval_settling"]
         loss = "n/a" if h["loss"] is None else f"{h['loss']:.4g}"
         mean = f"{np.mean(settling):.2f}" if settling else "n/a"
-        lines.append(
-            f"| {h['iteration']} | {h['n_labels']} | {loss} | {settling} | {mean} | "
-            f"{max(settling, default='n/a')} |"
-        )
+        max_ = max(settling, default="n/a")
+        rows.append([h["iteration"], h["n_labels"], loss, str(settling), mean, max_])
+    headers = ["k", "labels", "loss", "eval settling", "mean", "max"]
+    lines.append(tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True))
     lines += ["", *[f"- missing: {m}" for m in summary["missing"]], ""]
     lines += [f"![{name}]({name})" for name in figures]
     return "\n".join(lines) + "\n"

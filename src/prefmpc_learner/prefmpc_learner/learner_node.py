@@ -1,21 +1,16 @@
-"""The learner node: runs the core's active-learning loop with every trajectory made by the graph.
+"""The learner node: the core's AL loop (`ALLoop`) with every trajectory made by the graph.
 
-For each trajectory the loop needs, the learner publishes the theta of the controller to use on
-/mpc/theta (a new version; it waits for the MPC's acknowledgement on /mpc/theta_status), resets
-the plant at x0 through /plant/reset, and collects /plant/state and /mpc/control for the
-episode's N steps. A trajectory counts only if every control carries the expected theta version;
-an episode with mixed versions, or lost (no record within `episode_timeout`: a plant or MPC that
-died and is restarted), is rerun. Labels come from /prefmpc/compare (the oracle or a
-person), asked asynchronously; each one is written durably (labels.jsonl) before it counts.
-After each retraining the learner publishes the kept theta and /learner/status. With `resume`,
-a label already in labels.jsonl (a run whose learner died) is taken from there and not asked
-again; the loop is deterministic, so the resumed run ends as the uninterrupted one would.
+A trajectory is one episode: the controller's theta published as a new version on /mpc/theta
+(acknowledged on /mpc/theta_status), a reset of the plant, and the plant's record of the
+episode on /plant/episode, which counts only if every input came from that version (so every
+trajectory is attributable to one theta; a restarted plant or MPC costs a rerun, not a wrong
+trajectory). Labels come from /prefmpc/compare and are stored durably before they count, so a
+run whose learner died resumes without asking a label twice.
 
-Nothing here waits in a blocking call: episodes, acknowledgements and labels are awaited futures
-in one coroutine, so the executor serves every other callback meanwhile. A retraining (started by
-the last label of a request, 20-100 ms after JAX compiled it once) runs in the executor's thread:
-rclpy 7.1.6's EventsExecutor deadlocks when a Python worker thread completes a future, and
-nothing in the graph needs the learner during a retraining (the lockstep plant idles).
+Nothing here blocks: episodes, acknowledgements and labels are futures awaited in one
+coroutine, so the executor serves every other node meanwhile. A retraining runs in the
+executor's thread: rclpy 7.1.6's EventsExecutor deadlocks when a Python worker thread completes
+a future, and nothing needs the learner during one (the lockstep plant idles).
 """
 
 from __future__ import annotations

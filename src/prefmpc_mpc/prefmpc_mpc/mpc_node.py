@@ -1,13 +1,8 @@
-"""The MPC node: the only solver in the graph.
+"""The MPC node: the only solver in the graph, a thin layer over `prefmpc_mpc.mpc.MPC`.
 
-Subscribes /plant/state and /mpc/theta (reliable, transient-local, depth 1, so a late MPC gets
-the current theta); solves the OSQP problem every tick through the core `MPC`; publishes
-/mpc/control with u, the theta version used, solver status, iterations and solve time. Each
-theta is acknowledged on /mpc/theta_status (accepted, or rejected with the reason; the last
-valid theta stays in use). A state that is not nx finite values is refused (logged, no
-control). A control is never non-finite: OSQP stopped at `max_iter` gives the best iterate
-clipped to the input box (STATUS_MAX_ITER); no usable iterate gives the shifted previous plan,
-saturated, or zero (STATUS_FAILED, the status text ending in "(fallback)").
+Each theta is acknowledged (accepted, or rejected with the reason while the last valid one stays
+in use) so that the learner knows which version produced each control. A control is never
+non-finite: the plant would refuse it and the episode would be lost (see the README's faults).
 """
 
 from __future__ import annotations

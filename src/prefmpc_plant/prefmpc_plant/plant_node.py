@@ -1,11 +1,8 @@
-"""The plant node: the only integrator of the dynamics in the graph.
+"""The plant node: the only integrator of the dynamics in the graph, and its clock.
 
-Publishes /plant/state every step and /plant/episode (the whole episode) after its last step,
-subscribes /mpc/control, serves /plant/reset. Two modes:
-- lockstep: advances one step when the control for the current step arrives and publishes
-  /clock (sim time = steps so far x Ts), so a run goes as fast as the loop and is deterministic;
-- realtime: a wall-clock timer at Ts holds the latest control; a step without a control for it
-  holds the previous input and counts a missed control (reported on /plant/status).
+In lockstep mode it steps when the control for the current step arrives and publishes /clock,
+so a run is as fast as the loop and deterministic; in realtime mode a wall-clock timer steps it
+and a late control counts as missed (the previous input held), as a real actuator would do.
 """
 
 from __future__ import annotations
