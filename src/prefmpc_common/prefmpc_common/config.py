@@ -94,23 +94,13 @@ def add_flags(
         shown = ",".join(map(str, s.default)) if s.kind is tuple else s.default
         text = f"{s.description} [{shown}]".replace("%", "%%")
         if s.kind is bool:
-            parser.add_argument(
-                flag,
-                dest=s.name,
-                action=argparse.BooleanOptionalAction,
-                default=argparse.SUPPRESS,
-                help=text,
-            )
+            kind: dict[str, Any] = {"action": argparse.BooleanOptionalAction}
         else:
-            metavar = "A,B,.." if s.kind is tuple else s.kind.__name__.upper()
-            parser.add_argument(
-                flag,
-                dest=s.name,
-                type=s.parse,
-                default=argparse.SUPPRESS,
-                metavar=metavar,
-                help=text,
-            )
+            kind = {
+                "type": s.parse,
+                "metavar": "A,B,.." if s.kind is tuple else s.kind.__name__.upper(),
+            }
+        parser.add_argument(flag, dest=s.name, default=argparse.SUPPRESS, help=text, **kind)
 
 
 def given(args: argparse.Namespace, schema: Iterable[Setting]) -> dict[str, Any]:
