@@ -86,7 +86,7 @@ def test_ros_traffic_is_isolated_per_test_process():
     other = subprocess.run(
         [sys.executable, "-c", probe], cwd=ROOT, check=True, capture_output=True, text=True
     )
-    assert 1 <= mine <= 101
+    assert 1 <= mine <= 100
     assert int(other.stdout.strip()) != mine
 
 
