@@ -31,8 +31,10 @@ DESCRIPTIONS = {
     "lr": "paper recipe: Adam learning rate",
     "lbfgs_maxiter": "paper recipe: L-BFGS-B iterations",
     "recipe": "how theta is learned: paper or prefmpc",
-    "acquisition": "pool score: ud (U x D^k) or bald (prefmpc only)",
-    "qs_x0": "query-synthesis state: farthest, uniform or uncertain (prefmpc only)",
+    "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc margin), ud (U x D^k), "
+    "margin (U alone) or bald (prefmpc only)",
+    "qs_x0": "query-synthesis state: auto (the recipe's: paper farthest, prefmpc uncertain), "
+    "farthest, uniform or uncertain (expected information gain; prefmpc only)",
     "qs_x0_candidates": "uncertain QS: uniform states tried",
     "rho_rule": "prefmpc recipe: the penalty weight rho, scaled (rho_scale x the features' mean "
     "square) or cv (cross-validated log-likelihood of the labels)",
