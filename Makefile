@@ -13,7 +13,9 @@ setup:
 run: setup
 	$(VENV)/bin/prefmpc run $(ARGS)
 
-test: setup
+test:
+	@python3 tools/check_browser.py
+	@$(BOOTSTRAP)
 	$(PY) -m pytest $(ARGS)
 
 faults: setup
@@ -22,6 +24,7 @@ faults: setup
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports
 
 bench: setup
 	$(PY) bench/run.py $(ARGS)
