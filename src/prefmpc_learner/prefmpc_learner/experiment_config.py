@@ -92,7 +92,8 @@ class ExperimentConfig:
         seeds: the seeds (each a whole independent experiment).
         recipes: `RECIPES` to run, each with every strategy.
         strategies: subset of `STRATEGIES`, in run order.
-        diversity: D^k variants of the pool strategy (`DIVERSITY_VARIANTS`), one run each.
+        diversity: D^k variants of the pool strategy (`DIVERSITY_VARIANTS`), one run each
+            where the pool score uses D^k (see `runs`).
         flip_probs: label noise levels: the oracle flips each label with this probability
             (0 = the paper's deterministic Pi_kappa); every run is made at every level.
         beta: Bradley-Terry rationality of the oracle on the settling-time difference
@@ -142,14 +143,16 @@ class ExperimentConfig:
         """Every run of one seed, in run order: by noise level, recipe, strategy, variant.
 
         Names: "<recipe>/<strategy>" ("pool[<variant>]" for the other D^k variants), with
-        "@flip<p>" appended at a noise level p > 0.
+        "@flip<p>" appended at a noise level p > 0. D^k variants are runs only where the pool
+        score uses D^k: the paper's runs, and prefmpc's with ``al.acquisition == "ud"``.
         """
         out = []
         for flip in self.flip_probs:
             suffix = f"@flip{flip:g}" if flip > 0.0 else ""
             for recipe in self.recipes:
                 for s in self.strategies:
-                    variants = self.diversity if s == "pool" else (DEFAULT_DIVERSITY,)
+                    uses_dk = recipe == "paper" or self.al.acquisition == "ud"
+                    variants = self.diversity if s == "pool" and uses_dk else (DEFAULT_DIVERSITY,)
                     for v in variants:
                         base = s if s != "pool" or v == DEFAULT_DIVERSITY else f"pool[{v}]"
                         out.append(Run(f"{recipe}/{base}{suffix}", recipe, s, v, flip))

@@ -106,7 +106,8 @@ def run_seed(
         else:
             oracle = PreferenceFunction(problem.C, al.eps)
         loop_rng = np.random.default_rng(loop_seeds[run.strategy])
-        loop = ALLoop(problem, run.strategy, run.al(al), loop_rng, run.name)
+        cfg = run.al(al)
+        loop = ALLoop(problem, run.strategy, cfg, loop_rng, run.name)
         res = drive(loop, simulator, oracle, caches.setdefault(run.flip_prob, {}))
         final = res.final
         curve = [score(h.theta, test_x0[: config.n_curve]) for h in res.history[:-1]]
@@ -115,7 +116,9 @@ def run_seed(
         runs[run.name] = {
             "recipe": run.recipe,
             "strategy": run.strategy,
-            "diversity": run.diversity if run.strategy == "pool" else None,
+            "diversity": run.diversity
+            if run.strategy == "pool" and cfg.acquisition == "ud"
+            else None,
             "flip_prob": run.flip_prob,
             "n_labels": final.n_labels,
             "controller_id": final.controller_id,

@@ -22,11 +22,11 @@ TINY = [
     "--adam-steps", "100", "--lbfgs-maxiter", "100", "--diversity", "Dp+d,Dp", "--no-progress",
     "--flip-probs", "0,0.2",
 ]  # fmt: skip
-RUNS = [
+RUNS = [  # prefmpc's margin score has no D^k: its pool runs once
     f"{recipe}/{s}{noise}"
     for noise in ("", "@flip0.2")
     for recipe in ("paper", "prefmpc")
-    for s in ("random", "pool", "pool[Dp]", "qs", "full")
+    for s in ("random", "pool", *(("pool[Dp]",) if recipe == "paper" else ()), "qs", "full")
 ]
 
 
@@ -69,7 +69,7 @@ def test_outputs_exist_and_are_valid(runs):
     for full in ("paper/full", "prefmpc/full", "prefmpc/full@flip0.2"):
         assert f"## Table 1: pool-based AL vs {full}" in tables
         assert f"## Table 2: query-synthesis AL vs {full}" in tables
-    assert "| prefmpc/pool[Dp]@flip0.2 " in tables
+    assert "| paper/pool[Dp]@flip0.2 " in tables
     assert "## Labels needed to reach a target" in tables
     assert "## Paired differences against the best C^0" in tables
     assert "± " in tables  # two seeds: confidence intervals
