@@ -149,7 +149,8 @@ ITERATION_RUNS = (
     ("prefmpc", "pool", {}),
     ("prefmpc", "qs", {}),
     ("prefmpc", "pool", {"acquisition": "bald"}),
-    ("prefmpc", "qs", {"qs_x0": "uncertain"}),
+    ("prefmpc", "pool", {"acquisition": "ud"}),
+    ("prefmpc", "qs", {"qs_x0": "farthest"}),
 )
 
 
