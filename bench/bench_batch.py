@@ -121,7 +121,12 @@ def machine_limits(B: int, plant: LinearPlant) -> dict[str, float]:
     big_gflops = 3 * 2e9 / t / 1e9
     src = rng.normal(size=(B, law))
     dst = np.empty_like(src)
-    _, t = _timed(lambda: [np.copyto(dst, src) for _ in range(reps)])
+
+    def copy() -> None:
+        for _ in range(reps):
+            np.copyto(dst, src)
+
+    _, t = _timed(copy)
     bandwidth = 2.0 * src.nbytes * reps / t  # read + write
     gather_bytes = 8.0 * B * law
     return {

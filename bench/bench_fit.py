@@ -25,7 +25,7 @@ from timing import Figure, median_time, table
 
 from prefmpc_learner.convex_fit import fit, fit_many
 from prefmpc_learner.surrogate import features
-from prefmpc_learner.trajectory import simulate
+from prefmpc_learner.trajectory import Trajectory, simulate
 from prefmpc_plant.model import plant_by_name
 
 RHOS = np.logspace(-5, 0, 6)
@@ -41,7 +41,8 @@ def dataset(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         q, r = np.exp(rng.normal(size=plant.nx)), np.exp(rng.normal(size=plant.nu))
         P = scipy.linalg.solve_discrete_are(plant.A, plant.B, np.diag(q), np.diag(r))
         gains.append(np.linalg.solve(np.diag(r) + plant.B.T @ P @ plant.B, plant.B.T @ P @ plant.A))
-    first, second = [], []
+    first: list[Trajectory] = []
+    second: list[Trajectory] = []
     for x0 in plant.sample_x0(rng, n):
         i, j = rng.choice(len(gains), 2, replace=False)
         for K, out in ((gains[i], first), (gains[j], second)):

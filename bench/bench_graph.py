@@ -68,6 +68,7 @@ def pingpong_rate(seconds: float, executor: str = "single", lean: bool = False) 
     """Round trips per second (and CPU us per round trip) between two nodes in one process."""
     import rclpy
     from rclpy.context import Context
+    from rclpy.node import Node
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray
 
@@ -78,8 +79,10 @@ def pingpong_rate(seconds: float, executor: str = "single", lean: bool = False) 
     context = Context()
     rclpy.init(context=context)
     ex = make_executor(executor, context)
+    ping: Node
+    pong: Node
     if lean:
-        kw = {"start_parameter_services": False}
+        kw: dict[str, Any] = {"start_parameter_services": False}
         kw["parameter_overrides"] = [Parameter("start_type_description_service", value=False)]
         ping, pong = (GraphNode(name, context=context, **kw) for name in ("ping", "pong"))
     else:

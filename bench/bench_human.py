@@ -47,7 +47,7 @@ def _trajectory(rng: np.random.Generator, x0: np.ndarray, side: int, steps: int 
 def _pair(index: int) -> tuple[Trajectory, Trajectory]:
     """Two trajectories of the default plant from one random x0 (like the learner's)."""
     rng = np.random.default_rng(index)
-    x0 = rng.uniform(-0.2, 0.2, size=PLANT.A.shape[0])
+    x0 = rng.uniform(-0.2, 0.2, size=(PLANT.A.shape[0],))
     return _trajectory(rng, x0, 0), _trajectory(rng, x0, 1)
 
 

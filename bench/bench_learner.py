@@ -141,7 +141,7 @@ def bench_certified_fit() -> dict[str, float]:
     return out
 
 
-ITERATION_RUNS = (
+ITERATION_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
     ("paper", "random", {}),
     ("paper", "pool", {}),
     ("paper", "qs", {}),

@@ -174,7 +174,8 @@ def bench_c0(n_episodes: int = 100, *, seed: int = 2, repeats: int = 3) -> dict[
     thetas = [c0_theta(rng, plant.nx, plant.nu) for _ in range(10)]
     x0s = plant.sample_x0(rng, n_episodes)
     size = n_episodes * C0_STEPS
-    walls, iters = [], None
+    walls: list[np.ndarray] = []
+    iters: np.ndarray | None = None
     clock = time.perf_counter
     for _ in range(repeats):
         mpc = MPC(plant, thetas[0])
@@ -197,6 +198,7 @@ def bench_c0(n_episodes: int = 100, *, seed: int = 2, repeats: int = 3) -> dict[
         walls.append(wall)
         iters = its
     us = 1e6 * np.min(walls, axis=0)
+    assert iters is not None  # repeats >= 1
     return {
         **_percentiles(us),
         "solves": size,

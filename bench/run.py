@@ -32,6 +32,7 @@ import argparse
 import json
 import os
 import sys
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -321,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         if name not in chosen:
             continue
         print(f"[{name}] ...", flush=True)
-        new, t = timed(lambda name=name: globals()[f"section_{name}"](raw, args.quick))
+        new, t = timed(partial(globals()[f"section_{name}"], raw, args.quick))
         figures += new
         print(table(new), f"\n[{name}] {t:.1f} s\n", flush=True)
     print("=== summary ===")

@@ -47,6 +47,8 @@ def merge(parts: list[Path], dest: Path) -> Merged:
                             log_time_order=False
                         ):
                             if channel.topic not in channels:
+                                if schema is None:  # a ROS 2 bag's every channel has a type
+                                    raise ValueError(f"{file}: {channel.topic} has no schema")
                                 metadata = channel.metadata
                                 channels[channel.topic] = writer.add_topic(
                                     channel.topic,

@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import rclpy
 from rclpy.context import Context
@@ -35,6 +35,9 @@ from prefmpc_bringup.recorder_node import EXIT_CANNOT_WRITE, STOPPED
 from prefmpc_common import names, qos
 from prefmpc_common.node import GraphNode, plain_value
 from prefmpc_msgs.msg import LearnerStatus
+
+if TYPE_CHECKING:
+    from prefmpc_learner.learner_node import LearnerNode
 
 FINAL_SPIN = 0.5  # s the graph keeps running after the learner finished, for the recorder
 RESTART_DELAY = 0.5  # s before a node that died is started again (--processes)
@@ -92,7 +95,11 @@ class RunSettings:
         then for this one)."""
         learner = {"output_dir": str(self.out), "theta_subscribers": 2 if self.record else 1}
         human = {"store": str(self.out / "human_queries.jsonl")}
-        own = {"learner": learner, "recorder": {"output": str(self.bag)}, "human": human}
+        own: dict[str, dict[str, Any]] = {
+            "learner": learner,
+            "recorder": {"output": str(self.bag)},
+            "human": human,
+        }
         return {
             **own.get(node, {}),
             **self.overrides.get(ALL_NODES, {}),
@@ -145,7 +152,7 @@ class StatusMonitor(GraphNode):
         )
 
 
-def _node_class(name: str) -> type[Node]:
+def _node_class(name: str) -> Callable[..., GraphNode]:
     """The node class of `name`, imported only when that node runs in this process."""
     module, _, cls = NODE_CLASSES[name].partition(":")
     return getattr(importlib.import_module(module), cls)
@@ -167,7 +174,7 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
     context = Context()
     rclpy.init(context=context)
     executor = make_executor(settings.executor, context)
-    nodes: list[Node] = []
+    nodes: list[GraphNode] = []
     helpers: list[subprocess.Popen] = []
     try:
         cli_args = ["--ros-args", "--params-file", str(settings.params_file)]
@@ -199,7 +206,7 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
         # lockstep loop (~80 ms each, every few thousand ticks).
         gc.collect()
         gc.freeze()
-        learner = next(n for n in nodes if n.get_name() == "learner")
+        learner = cast("LearnerNode", next(n for n in nodes if n.get_name() == "learner"))
         try:
             executor.spin_until_future_complete(learner.done)
             # Let the recorder take the learner's last status and theta before the bag closes.

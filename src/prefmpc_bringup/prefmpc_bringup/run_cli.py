@@ -206,7 +206,7 @@ def main(args: argparse.Namespace) -> int:
         run_in_processes,
     )
 
-    bag = None
+    bag: str | None = None
     if args.resume is not None:
         saved_overrides, bag = resumed(args)
     out = args.out or Path("out") / time.strftime("run-%Y%m%d-%H%M%S")
@@ -232,6 +232,7 @@ def main(args: argparse.Namespace) -> int:
         save_run(out, args, run_overrides)
     else:
         settings.overrides.setdefault("learner", {})["resume"] = True
+        assert bag is not None  # resumed() named the resumed run's bag folder
         settings.overrides.setdefault("recorder", {})["output"] = str(out / bag)
         print(f"prefmpc run: resuming {out} with the labels of {out / 'labels.jsonl'}")
     mode = "one OS process per node" if args.processes else "one process, one executor"

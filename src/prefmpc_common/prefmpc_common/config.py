@@ -33,6 +33,7 @@ class Setting:
     def coerce(self, value: Any) -> Any:
         """`value` (from YAML, a flag or a parameter) as the dataclass field holds it."""
         if self.kind is tuple:
+            assert self.item is not None  # settings() gives every list field its item type
             return tuple(self.item(v) for v in value)
         if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
             return float(value)  # YAML's 1 for a float field
@@ -41,6 +42,7 @@ class Setting:
     def parse(self, text: str) -> Any:
         """A command-line value: a comma list for a list field."""
         if self.kind is tuple:
+            assert self.item is not None  # settings() gives every list field its item type
             return tuple(self.item(v) for v in text.split(",") if v.strip())
         return self.kind(text)
 
@@ -55,7 +57,14 @@ def settings(
     for f in dataclasses.fields(cls):
         if f.name in skipped or not f.init:
             continue
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            raise TypeError(f"{cls.__name__}.{f.name}: a parameter needs a default")
+        kind: type
+        ros_default: Any
         if isinstance(default, tuple):
             item = type(default[0]) if default else str
             kind, ros_default = tuple, list(default)

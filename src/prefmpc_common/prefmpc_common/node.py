@@ -12,11 +12,12 @@ reports it with its own handler. A caller that wants handlers passes ``event_cal
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from prefmpc_common.config import Setting, build
 
@@ -40,9 +41,10 @@ class GraphNode(Node):
     def parameter_values(self) -> dict[str, Any]:
         """Every parameter of this node and its value, as JSON takes it (the configuration the
         node used: its parameters are read-only, read once at start)."""
+        # rclpy annotates the result as parameter values; it holds Parameter objects.
+        parameters = cast("dict[str, Parameter]", self.get_parameters_by_prefix(""))
         return {
-            name: plain_value(parameter.value)
-            for name, parameter in sorted(self.get_parameters_by_prefix("").items())
+            name: plain_value(parameter.value) for name, parameter in sorted(parameters.items())
         }
 
     def declare(self, name: str, default: Any, description: str) -> Any:

@@ -76,6 +76,8 @@ def _posterior_stream(rng: np.random.Generator) -> np.random.Generator:
     shared by several loops). Neither ``rng`` nor its sequence changes, so random sampling picks
     the same pairs whatever the acquisition."""
     seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence):
+        raise TypeError("the loop's generator needs a seed sequence (np.random.default_rng)")
     child = np.random.SeedSequence(
         seq.entropy, spawn_key=(*seq.spawn_key, POSTERIOR_KEY), pool_size=seq.pool_size
     )
@@ -292,6 +294,7 @@ class ALLoop:
         """z = sigma(T2) - sigma(T1) of ``pairs``: (nc,) under the fit, (E, nc) under the
         ensemble when the fit has one (BALD pool scores, uncertain QS states)."""
         model = self._current
+        assert model is not None  # the strategies score pairs only after the first fit
         G = np.stack([self._feats[b] - self._feats[a] for a, b in pairs])
         return G @ model.weights if model.ensemble is None else model.ensemble @ G.T
 

@@ -269,7 +269,7 @@ def _solve(A, Opk, y, s, rho, v0, mu_f, max_iter, model: Model):
         dXa, dSa = solve(lam_coords(scal, lambda x: mu_f / x - x))
         ap = jnp.minimum(1.0, max_step(rel_eigs(dXa, scal)))
         ad = jnp.minimum(1.0, max_step(rel_eigs(dSa, scal)))
-        mu_aff = 0.0
+        mu_aff: jax.Array | float = 0.0
         for b, (_, _, lam) in zip(blocks, scal, strict=True):
             Lm = jnp.diag(lam)
             mu_aff = mu_aff + jnp.sum((Lm + ap * sym(dXa, b)) * (Lm + ad * sym(dSa, b)))
@@ -305,7 +305,7 @@ def _solve(A, Opk, y, s, rho, v0, mu_f, max_iter, model: Model):
             qa = A.T @ (w * (sa - y)) + rho * c
             Sa = lamv + alpha * dS
             rd = T.T @ qa - Sa
-            rc = 0.0
+            rc: jax.Array | float = 0.0
             for b, Lm in zip(blocks, Lams, strict=True):
                 Xb = Lm + alpha * sym(dX, b)
                 Sb = Lm + alpha * sym(dS, b)

@@ -96,9 +96,9 @@ def drive(
             for task in request.tasks:
                 loop.tell_trajectory(task.key, cache[task.key])
         else:
-            for task in request.tasks:
-                label = oracle.compare(loop.trajectory(task.first), loop.trajectory(task.second))
-                loop.tell_label(task.pair_id, label)
+            for pair in request.tasks:
+                label = oracle.compare(loop.trajectory(pair.first), loop.trajectory(pair.second))
+                loop.tell_label(pair.pair_id, label)
     return loop.result()
 
 

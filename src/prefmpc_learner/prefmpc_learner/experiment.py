@@ -15,6 +15,7 @@ import queue as queue_module
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -100,7 +101,7 @@ def run_experiment(
             # in their last bits with the thread count, and results must not depend on --jobs
             with threadpool_limits(1):
                 for seed in seeds:
-                    results[seed] = run_seed(config, seed, lambda name, s=seed: tick(s, name))
+                    results[seed] = run_seed(config, seed, partial(tick, seed))
         else:
             ctx = multiprocessing.get_context("spawn")
             queue = ctx.Queue()

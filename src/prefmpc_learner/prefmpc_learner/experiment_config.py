@@ -80,7 +80,7 @@ class Run(NamedTuple):
     def al(self, base: ALConfig) -> ALConfig:
         """``base`` for this run; the paper's runs keep the paper's acquisition and QS state
         (the options of ``base`` are prefmpc's)."""
-        paper = RECIPE_DEFAULTS["paper"] if self.recipe == "paper" else {}
+        paper: dict[str, Any] = RECIPE_DEFAULTS["paper"] if self.recipe == "paper" else {}
         return dataclasses.replace(base, recipe=self.recipe, diversity=self.diversity, **paper)
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 import zlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -87,7 +87,10 @@ def run_seed(
     rng = np.random.default_rng(int(seed))
     problem, loop_rngs = split_generators(al, plant, rng)
     (g_test,) = rng.spawn(1)
-    loop_seeds = {s: g.bit_generator.seed_seq for s, g in loop_rngs.items()}
+    # default_rng's generators hold a SeedSequence (numpy types it as the ISeedSequence protocol)
+    loop_seeds = {
+        s: cast(np.random.SeedSequence, g.bit_generator.seed_seq) for s, g in loop_rngs.items()
+    }
     test_x0 = np.asarray(plant.sample_x0(g_test, config.n_test), dtype=float)
     simulator = BatchSimulator(plant, al.horizon)
     score = _Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
@@ -111,7 +114,8 @@ def run_seed(
         final = res.final
         curve = [score(h.theta, test_x0[: config.n_curve]) for h in res.history[:-1]]
         tests[run.name] = score(final.theta, test_x0)
-        curve.append(tuple(a[: config.n_curve] for a in tests[run.name]))
+        k_test, u_test = tests[run.name]
+        curve.append((k_test[: config.n_curve], u_test[: config.n_curve]))
         runs[run.name] = {
             "recipe": run.recipe,
             "strategy": run.strategy,

@@ -25,7 +25,7 @@ Documented choices:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -36,7 +36,7 @@ from prefmpc_learner.preference import preference_from_scores
 __all__ = ["ci95", "compare_to_full", "summarize"]
 
 
-def ci95(values: Sequence[float | None]) -> dict[str, Any]:
+def ci95(values: Iterable[float | None]) -> dict[str, Any]:
     """Mean and 95% CI half-width t_{0.975,n-1} s/sqrt(n) of the non-null ``values``.
 
     Returns {"n", "mean", "ci95", "std", "min", "max"}; ``ci95`` and ``std`` are null for
@@ -85,9 +85,10 @@ def _vs_full(seed_doc: dict[str, Any], name: str, full: str | None) -> dict[str,
     return seed_doc["strategies"][name]["final"]["vs_full"] or {}
 
 
-def _per_seed_numbers(block: dict[str, Any], vs: dict[str, Any]) -> dict[str, float | None]:
+def _per_seed_numbers(block: dict[str, Any], vs: dict[str, Any]) -> dict[str, Any]:
+    """A seed's numbers (float, int or None, as the seed's JSON holds them)."""
     final = block["final"]
-    out: dict[str, float | None] = {
+    out: dict[str, Any] = {
         "test_mean_settling": final["test"]["mean_settling"],
         "test_max_settling": final["test"]["max_settling"],
         "test_unsettled": final["test"]["unsettled"],
@@ -162,7 +163,7 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
         ]
         for n in [*runs, BEST_C0]
     }
-    controllers = {
+    controllers: dict[str, dict[str, Any]] = {
         n: {k: ci95([row[k] for row in rows]) for k in rows[0]} for n, rows in numbers.items()
     }
     for n in runs:

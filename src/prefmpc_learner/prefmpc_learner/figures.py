@@ -9,7 +9,7 @@ noise level, line = mean over seeds, band = its 95% CI.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -70,7 +70,7 @@ def plot_curves(
 
 def plot_test_vs_labels(
     summary: dict[str, Any],
-    panels: dict[str, Sequence[str]],
+    panels: Mapping[str, Sequence[str]],
     path: str | Path,
     refs: dict[str, float] | None = None,
 ) -> Path:

@@ -28,7 +28,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
-from rclpy.task import Future
+from rclpy.task import Future, Task
 
 from prefmpc_common import names, qos
 from prefmpc_common.config import as_dict
@@ -133,7 +133,9 @@ class LearnerNode(GraphNode):
         if resume and self.labels is None:
             raise ValueError("resume needs output_dir (the run's labels.jsonl)")
         # query id -> its durable label, from the run being resumed (each used once, in order)
-        self.stored_labels = {r["query_id"]: r for r in self.labels.load()} if resume else {}
+        self.stored_labels = (
+            {r["query_id"]: r for r in self.labels.load()} if resume and self.labels else {}
+        )
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.version = 0
         self.mpc_version = 0  # the newest theta version the MPC reported using
@@ -147,7 +149,7 @@ class LearnerNode(GraphNode):
             "episodes": 0, "reruns": 0, "ticks": 0, "labels": 0, "queries": 0, "reused_labels": 0
         }  # fmt: skip
         self.done = Future()
-        self.run_task = None
+        self.run_task: Task | None = None
         self.started = time.monotonic()
 
         self.theta_pub = self.create_publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
@@ -171,7 +173,9 @@ class LearnerNode(GraphNode):
     def on_start(self) -> None:
         self.start_timer.cancel()
         # Keep a reference: an executor may hold tasks weakly, and a collected task never resumes.
-        self.run_task = self.executor.create_task(self.run())
+        executor = self.executor
+        assert executor is not None  # a timer callback runs on the node's executor
+        self.run_task = executor.create_task(self.run())
 
     def on_episode(self, msg: Episode) -> None:
         """The plant's record of the episode being run (others are ignored)."""
@@ -223,9 +227,9 @@ class LearnerNode(GraphNode):
                         self.loop.tell_trajectory(task.key, trajectory)
                 else:
                     self.publish_status(LearnerStatus.STATE_QUERYING, "waiting for labels")
-                    for task in request.tasks:
-                        label = await self.ask(task)
-                        self.loop.tell_label(task.pair_id, label)
+                    for label_task in request.tasks:
+                        label = await self.ask(label_task)
+                        self.loop.tell_label(label_task.pair_id, label)
                 while seen < len(self.loop.history):
                     await self.publish_learned(self.loop.history[seen])
                     seen += 1

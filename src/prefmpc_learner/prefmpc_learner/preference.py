@@ -87,10 +87,12 @@ class PreferenceFunction:
         if self.beta is None:
             by_kappa = dk > 0
         else:
+            assert self.rng is not None  # checked in __init__: noise needs an rng
             p1 = 1.0 / (1.0 + np.exp(-self.beta * dk))
             by_kappa = self.rng.random(dk.shape) < p1
         p = np.where(tie, by_u, by_kappa)
         if self.flip_prob > 0.0:
+            assert self.rng is not None  # checked in __init__: noise needs an rng
             p = np.logical_xor(p, self.rng.random(dk.shape) < self.flip_prob)
         p = p.astype(int)
         return int(p) if p.ndim == 0 else p

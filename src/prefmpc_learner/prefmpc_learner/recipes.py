@@ -124,7 +124,8 @@ def _rho_by_cv(config: ALConfig, fT, fS, y, nu: int) -> tuple[float, Any, list, 
         for j in range(grid.size):
             fold_fit = fits[f * grid.size + j]
             score[j] += log_likelihood(fold_fit, fT[held], fS[held], y[held], mean=False) / n
-    best = max(range(grid.size), key=lambda j: (round(score[j], 12), grid[j]))
+    rounded = score.round(12)  # the values round(score[j], 12) gives, as one array
+    best = max(range(grid.size), key=lambda j: (rounded[j], grid[j]))
     return (
         float(grid[best]),
         fits[len(masks) * grid.size + best],

@@ -347,13 +347,13 @@ class PreferenceSurrogate:
                 raise ValueError(f"init must have shape ({layout.n_params},)")
 
         cap = capacity(n)
-        G = np.zeros((cap, fT.shape[1]))
-        G[:n] = fS - fT
-        yp = np.zeros(cap)
-        yp[:n] = y
-        mask = np.zeros(cap)
-        mask[:n] = 1.0
-        G, yp, mask = jnp.asarray(G), jnp.asarray(yp), jnp.asarray(mask)
+        G_pad = np.zeros((cap, fT.shape[1]))
+        G_pad[:n] = fS - fT
+        y_pad = np.zeros(cap)
+        y_pad[:n] = y
+        mask_pad = np.zeros(cap)
+        mask_pad[:n] = 1.0
+        G, yp, mask = jnp.asarray(G_pad), jnp.asarray(y_pad), jnp.asarray(mask_pad)
         reg = jnp.float64(self.reg)
 
         params = jnp.asarray(p0)

@@ -300,8 +300,8 @@ class BatchMPC:
             self._fixed[r] = sides[good] != 0
             self._side[r] = sides[good]
             ids[good] = r
-        for key, r in zip(keys, ids.tolist(), strict=True):
-            self._index[key] = r
+        for key, row in zip(keys, ids.tolist(), strict=True):
+            self._index[key] = row
         return ids
 
     def _keys(self, sides: np.ndarray) -> np.ndarray:

@@ -214,6 +214,8 @@ class MPC:
         """OSQP's P values for theta in the fixed CSC order; the active-set step's data too."""
         P_values, Pd, F2 = self.qp.hessian(theta)
         if self._box is not None:
+            assert Pd is not None  # the condensed QP has Pd and F2
+            assert F2 is not None
             self._box.load(Pd, F2)
         self._F2 = F2
         return P_values
@@ -266,11 +268,14 @@ class MPC:
         if self._condensed:
             # OSQP solves every tick (warm started from the shifted plan); the active-set step
             # then only polishes its iterate to the exact minimiser (see `_active_set`).
-            np.dot(self._F2, x, out=qp.q)
+            F2, state_buf = self._F2, self._state_buf
+            assert F2 is not None  # both set for the condensed QP
+            assert state_buf is not None
+            np.dot(F2, x, out=qp.q)
             if qp.has_state_rows:
-                np.dot(qp.Phi_x, x, out=self._state_buf)
-                np.subtract(qp.x_lo, self._state_buf, out=qp.l_x)
-                np.subtract(qp.x_hi, self._state_buf, out=qp.u_x)
+                np.dot(qp.Phi_x, x, out=state_buf)
+                np.subtract(qp.x_lo, state_buf, out=qp.l_x)
+                np.subtract(qp.x_hi, state_buf, out=qp.u_x)
                 self._update_vec(qp.q, qp.l, qp.u)
             else:
                 self._update_vec(qp.q, None, None)
@@ -316,12 +321,14 @@ class MPC:
 
     def _active_set(self, x: np.ndarray, z: np.ndarray, y: np.ndarray) -> bool:
         """The exact minimiser from OSQP's iterate (z, y) (`prefmpc_mpc.active_set.BoxQP`)."""
+        assert self._box is not None  # active_set_step implies the condensed QP
         return self._box.solve(x, z, y)
 
     def _accept_exact(self, it: int, t: float) -> MPCSolution:
         """Use the active-set step's solution: its shifted views are the next warm start; the
         plan is a clipped copy."""
         box = self._box
+        assert box is not None  # active_set_step implies the condensed QP
         self._ws_x, self._ws_y = box.ws_x, box.ws_y
         self._warm = True
         useq = np.minimum(box.U2, self._useq_hi)

@@ -33,7 +33,7 @@ class Binding(NamedTuple):
 
 def bind(solver: osqp.OSQP) -> Binding:
     """The per-tick calls of a set-up `solver`."""
-    core = getattr(solver, "_solver", None)
+    core: Any = getattr(solver, "_solver", None)  # osqp's compiled object, untyped
     if all(hasattr(core, a) for a in ("update_data_vec", "warm_start", "solve", "info")):
         settings = solver.settings
 

@@ -109,7 +109,9 @@ class QP:
         self.u_hi = np.tile(np.asarray(plant.u_max, dtype=np.float64), N)
         x_lo = np.asarray(plant.x_min, dtype=np.float64)
         x_hi = np.asarray(plant.x_max, dtype=np.float64)
-        bounded = np.flatnonzero(np.isfinite(x_lo) | np.isfinite(x_hi)) if N > 1 else []
+        bounded: np.ndarray | list[int] = []
+        if N > 1:
+            bounded = np.flatnonzero(np.isfinite(x_lo) | np.isfinite(x_hi))
         self.bounded_states = np.asarray(bounded, dtype=np.int64)
         self.x_lo = np.tile(np.maximum(x_lo[self.bounded_states], -infinity), N - 1)
         self.x_hi = np.tile(np.minimum(x_hi[self.bounded_states], infinity), N - 1)

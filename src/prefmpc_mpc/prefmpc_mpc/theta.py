@@ -95,7 +95,8 @@ class Theta:
 
     def symmetrized(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q, R, P) with each matrix replaced by (M + M') / 2 (exactly symmetric)."""
-        return tuple(0.5 * (M + M.T) for M in (self.Q, self.R, self.P))  # type: ignore[return-value]
+        Q, R, P = (0.5 * (M + M.T) for M in (self.Q, self.R, self.P))
+        return Q, R, P
 
     def to_dict(self) -> dict[str, list[list[float]]]:
         """{"Q": [[..]], "R": [[..]], "P": [[..]]} of Python floats (exact values)."""
@@ -121,7 +122,8 @@ class Theta:
 
     def to_flat(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Row-major flat float64 copies (q, r, p) of Q, R, P, as carried by messages."""
-        return tuple(np.array(getattr(self, n), dtype=np.float64).ravel() for n in "QRP")  # type: ignore[return-value]
+        q, r, p = (np.array(getattr(self, n), dtype=np.float64).ravel() for n in "QRP")
+        return q, r, p
 
     @classmethod
     def from_flat(cls, nx: int, nu: int, q: Any, r: Any, p: Any) -> Theta:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.service_introspection import ServiceIntrospectionState
 from rosgraph_msgs.msg import Clock
@@ -39,7 +40,8 @@ class PlantNode(GraphNode):
         n_steps = self.declare("n_steps", 30, "steps of an episode when /plant/reset gives 0")
         plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         self.runner = EpisodeRunner(plant, n_steps)
-        self.pending = None  # realtime: (u, theta version) received for the current step, if any
+        # realtime: (u, theta version) received for the current step, if any
+        self.pending: tuple[np.ndarray, int] | None = None
         # Filled and published every tick (a publisher copies the message it is given).
         self.clock_msg = Clock()
         self.state_msg = PlantState()
