@@ -36,7 +36,7 @@ Documented choices:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
@@ -210,7 +210,7 @@ class ALLoop:
             self._wanted = {t.pair_id for t in tasks}
             yield LabelRequest(tuple(tasks))
 
-    def _add_pairs(self, pairs) -> list[int]:
+    def _add_pairs(self, pairs: Iterable[tuple[TrajKey, TrajKey]]) -> list[int]:
         start = len(self.pairs)
         self.pairs.extend(pairs)
         return list(range(start, len(self.pairs)))

@@ -46,16 +46,20 @@ floating-point rounding (~1e-15 relative). At the returned point, gap = nu mu_f 
 from __future__ import annotations
 
 import collections
+from collections.abc import Sequence
 from functools import partial
-from typing import NamedTuple
+from typing import NamedTuple, TypeAlias
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 
 from prefmpc_learner import surrogate
 from prefmpc_learner.surrogate import capacity
 from prefmpc_mpc.theta import Theta
+
+Init: TypeAlias = "Theta | Sequence[npt.ArrayLike]"  # a start: a Theta or its (Q, R, P)
 
 __all__ = [
     "CERTIFIED_REL_GAP",
@@ -161,8 +165,9 @@ def _structure(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return E, c, e2
 
 
-def _mats(v, blocks: list[_Block]):
-    return [(b.embed @ v[b.lo : b.hi]).reshape(b.m, b.m) for b in blocks]
+def _mats(v: surrogate.Params, blocks: list[_Block]) -> list[surrogate.Params]:
+    # numpy's stubs type `ndarray @ jax.Array` as an ndarray; jax's __rmatmul__ makes it a jax.Array
+    return [(b.embed @ v[b.lo : b.hi]).reshape(b.m, b.m) for b in blocks]  # type: ignore[misc]
 
 
 def _spdiff(z, dz):
@@ -180,7 +185,17 @@ def _packing(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows, cols, index
 
 
-def _solve(A, Opk, y, s, rho, v0, mu_f, max_iter, model: Model):
+def _solve(
+    A: jax.Array,
+    Opk: jax.Array,
+    y: jax.Array,
+    s: jax.Array,
+    rho: jax.Array,
+    v0: jax.Array,
+    mu_f: jax.Array,
+    max_iter: jax.Array,
+    model: Model,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Primal-dual path following (NT scaling, Mehrotra) to the central point at mu_f.
 
     One problem (vmapped by `_fit_batch`). Returns (v, iterations, centred).
@@ -366,7 +381,15 @@ def _solve(A, Opk, y, s, rho, v0, mu_f, max_iter, model: Model):
     return v, it, polish >= 2
 
 
-def _certify(G, A, y, s, rho, v, model: Model):
+def _certify(
+    G: jax.Array,
+    A: jax.Array,
+    y: jax.Array,
+    s: jax.Array,
+    rho: jax.Array,
+    v: jax.Array,
+    model: Model,
+) -> tuple[jax.Array | float, ...]:
     """(F, gap, stationarity, complementarity, beta) of v (see the module docstring)."""
     blocks = _blocks(model)
     _, c_np, _ = _structure(model)
@@ -401,7 +424,17 @@ def _certify(G, A, y, s, rho, v, model: Model):
 
 
 @partial(jax.jit, static_argnames=("model",))
-def _fit_batch(G, y, s, rho, v0, mu_f, max_iter, *, model: Model):
+def _fit_batch(
+    G: jax.Array,
+    y: jax.Array,
+    s: jax.Array,
+    rho: jax.Array,
+    v0: jax.Array,
+    mu_f: jax.Array,
+    max_iter: jax.Array,
+    *,
+    model: Model,
+) -> tuple[jax.Array, ...]:
     """`_solve` and `_certify` vmapped over (s, rho, v0); G and y shared."""
     _TRACES["fit_batch"] += 1
     E, _, _ = _structure(model)
@@ -445,7 +478,7 @@ class ConvexFit(NamedTuple):
         """The fit as a `Theta`, each matrix plus ``jitter`` I (e.g. to keep R definite)."""
         return Theta(*(M + jitter * np.eye(M.shape[0]) for M in (self.Q, self.R, self.P)))
 
-    def sigma(self, features) -> np.ndarray:
+    def sigma(self, features: npt.ArrayLike) -> np.ndarray:
         """sigma_theta of trajectories given by their `surrogate.features` (eq:quad_cost)."""
         return np.asarray(features, dtype=float) @ self.w
 
@@ -458,7 +491,7 @@ def model_for(
     return Model(layout.nx, layout.nu, diagonal, terminal)
 
 
-def _init_coords(init, model: Model) -> np.ndarray:
+def _init_coords(init: Init, model: Model) -> np.ndarray:
     """Coordinates v of a strictly feasible start from a Theta / (Q, R, P) (shifted if needed)."""
     mats = [init.Q, init.R, init.P] if isinstance(init, Theta) else list(init)
     v = []
@@ -498,13 +531,13 @@ def _default_start(G: np.ndarray, s: np.ndarray, model: Model) -> np.ndarray:
 
 
 def fit_rows(
-    G,
-    labels,
-    weights,
-    rho,
+    G: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    weights: npt.ArrayLike,
+    rho: npt.ArrayLike,
     model: Model,
     *,
-    init=None,
+    init: Init | None = None,
     gap_tol: float = GAP_TOL,
     max_iter: int = MAX_ITER,
     capacity_minimum: int = 64,
@@ -566,16 +599,16 @@ def fit_rows(
 
 
 def fit_many(
-    features_T,
-    features_S,
-    labels,
-    weights,
-    rho,
+    features_T: npt.ArrayLike,
+    features_S: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    weights: npt.ArrayLike,
+    rho: npt.ArrayLike,
     *,
     diagonal: bool = False,
     terminal: bool = True,
     nu: int | None = None,
-    init=None,
+    init: Init | None = None,
     gap_tol: float = GAP_TOL,
     max_iter: int = MAX_ITER,
     capacity_minimum: int = 64,
@@ -615,16 +648,16 @@ def fit_many(
 
 
 def fit(
-    features_T,
-    features_S,
-    labels,
+    features_T: npt.ArrayLike,
+    features_S: npt.ArrayLike,
+    labels: npt.ArrayLike,
     *,
     rho: float = 1e-4,
-    weights=None,
+    weights: npt.ArrayLike | None = None,
     diagonal: bool = False,
     terminal: bool = True,
     nu: int | None = None,
-    init=None,
+    init: Init | None = None,
     gap_tol: float = GAP_TOL,
     max_iter: int = MAX_ITER,
 ) -> ConvexFit:
@@ -638,7 +671,13 @@ def fit(
 
 
 def log_likelihood(
-    result: ConvexFit, features_T, features_S, labels, weights=None, *, mean: bool = True
+    result: ConvexFit,
+    features_T: npt.ArrayLike,
+    features_S: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    weights: npt.ArrayLike | None = None,
+    *,
+    mean: bool = True,
 ) -> float:
     """Log-likelihood of labelled pairs under a fit: sum_l s_l (y log p + (1 - y) log(1 - p)).
 

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 
 from prefmpc_learner import surrogate  # noqa: F401  (float64 and single-threaded XLA first)
 from prefmpc_learner.surrogate import capacity
@@ -86,7 +87,9 @@ def _gap(d, g, rho):
 
 
 @partial(jax.jit, static_argnames=("iterations",))
-def _fit_batch(G, y, S, rho, *, iterations: int):
+def _fit_batch(
+    G: jax.Array, y: jax.Array, S: jax.Array, rho: jax.Array, *, iterations: int
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Projected Newton for every (weights, rho) row; returns d, F, gap, steps per problem.
 
     A problem stops once its certified distance to the minimiser is below `STOP_DISTANCE` or a
@@ -138,11 +141,11 @@ def _fit_batch(G, y, S, rho, *, iterations: int):
 
 
 def fit_many(
-    features_T,
-    features_S,
-    labels,
-    weights,
-    rho,
+    features_T: npt.ArrayLike,
+    features_S: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    weights: npt.ArrayLike,
+    rho: npt.ArrayLike,
     *,
     nu: int,
     iterations: int = ITERATIONS,

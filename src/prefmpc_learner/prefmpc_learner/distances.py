@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 from scipy.special import expit, log_expit
 
 from prefmpc_learner.trajectory import Trajectory
@@ -112,7 +113,7 @@ def intra_pair_distance(D: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return D[pairs[:, 0], pairs[:, 1]]
 
 
-def uncertainty(z) -> np.ndarray:
+def uncertainty(z: npt.ArrayLike) -> np.ndarray:
     """U(P) = 0.5 - |P_pi(T1, T2) - 0.5| (eq:uncertainty) from z = sigma(T2) - sigma(T1).
 
     Computed as expit(-|z|), the same number without the cancellation that makes the literal
@@ -121,12 +122,12 @@ def uncertainty(z) -> np.ndarray:
     return expit(-np.abs(np.asarray(z, dtype=float)))
 
 
-def log_uncertainty(z) -> np.ndarray:
+def log_uncertainty(z: npt.ArrayLike) -> np.ndarray:
     """log U(P) = log expit(-|z|), finite for every finite z."""
     return log_expit(-np.abs(np.asarray(z, dtype=float)))
 
 
-def combine_diversity(Dp, d, variant: str = "Dp+d") -> np.ndarray:
+def combine_diversity(Dp: np.ndarray, d: np.ndarray, variant: str = "Dp+d") -> np.ndarray:
     """D^k(P) of eq:acquisition from D_p^k and d(P): one of `DIVERSITY_VARIANTS`."""
     Dp = np.asarray(Dp, dtype=float)
     d = np.asarray(d, dtype=float)
@@ -143,7 +144,9 @@ def combine_diversity(Dp, d, variant: str = "Dp+d") -> np.ndarray:
     raise ValueError(f"unknown diversity variant {variant!r}; choose from {DIVERSITY_VARIANTS}")
 
 
-def acquisition(z, Dp, d, variant: str = "Dp+d") -> np.ndarray:
+def acquisition(
+    z: npt.ArrayLike, Dp: np.ndarray, d: np.ndarray, variant: str = "Dp+d"
+) -> np.ndarray:
     """log a(P) = log U(P) + log D^k(P) (eq:acquisition), from z = sigma(T2) - sigma(T1).
 
     The log keeps the ordering of U * D^k while U itself would underflow (U ~ e^-|z|); a pair

@@ -6,6 +6,7 @@ and values and whether every input came from the expected objective.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +29,14 @@ class EpisodeRecord:
 
     @classmethod
     def from_flat(
-        cls, episode_id: int, n_steps: int, nx: int, nu: int, x, u, versions
+        cls,
+        episode_id: int,
+        n_steps: int,
+        nx: int,
+        nu: int,
+        x: Sequence[float],
+        u: Sequence[float],
+        versions: Sequence[int],
     ) -> EpisodeRecord:
         """Rebuild the row-major arrays of a message; MalformedEpisodeError if they do not fit
         an episode of `n_steps` steps of a (nx, nu) plant or are not finite."""
@@ -42,11 +50,11 @@ class EpisodeRecord:
                     f"episode {episode_id}: {name} has {len(values)} values, "
                     f"{n_steps} steps of nx={nx}, nu={nu} need {size}"
                 )
-        x = np.asarray(x, dtype=float).reshape(n_steps + 1, nx)
-        u = np.asarray(u, dtype=float).reshape(n_steps, nu)
-        if not (np.isfinite(x).all() and np.isfinite(u).all()):
+        X = np.asarray(x, dtype=float).reshape(n_steps + 1, nx)
+        U = np.asarray(u, dtype=float).reshape(n_steps, nu)
+        if not (np.isfinite(X).all() and np.isfinite(U).all()):
             raise MalformedEpisodeError(f"episode {episode_id}: x or u has non-finite values")
-        return cls(episode_id, x, u, np.asarray(versions, dtype=np.int64))
+        return cls(episode_id, X, U, np.asarray(versions, dtype=np.int64))
 
     def mixed_versions(self, expected: int) -> list[int]:
         """Theta versions seen other than `expected` (empty when the episode is clean)."""

@@ -29,6 +29,7 @@ from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from prefmpc_learner.experiment_config import BEST_C0
 from prefmpc_learner.preference import preference_from_scores
@@ -57,7 +58,9 @@ def ci95(values: Iterable[float | None]) -> dict[str, Any]:
     return out
 
 
-def compare_to_full(kL, uL, kF, uF) -> dict[str, Any]:
+def compare_to_full(
+    kL: npt.ArrayLike, uL: npt.ArrayLike, kF: npt.ArrayLike, uF: npt.ArrayLike
+) -> dict[str, Any]:
     """Tables 1-2 statistics of controller L against "full" on the same test states."""
     kL, kF = np.asarray(kL), np.asarray(kF)
     uL, uF = np.asarray(uL, dtype=float), np.asarray(uF, dtype=float)

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_curves", "plot_test_vs_labels"]
 
@@ -22,7 +25,7 @@ _PANELS = (
 _STYLES = ("--", ":", "-.")
 
 
-def _figure(n_panels: int):
+def _figure(n_panels: int) -> tuple[Figure, Any]:
     import matplotlib
 
     matplotlib.use("Agg", force=True)

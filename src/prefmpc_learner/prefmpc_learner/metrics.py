@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypeAlias, cast, overload
 
 import numpy as np
+import numpy.typing as npt
 
 from prefmpc_learner.trajectory import Trajectory
+
+# one trajectory, a sequence of them, or outputs y (..., N+1, ny) as an array
+TrajectoriesOrOutputs: TypeAlias = "Trajectory | Sequence[Trajectory] | npt.ArrayLike"
 
 __all__ = ["EPS", "max_abs_u", "settling_time"]
 
@@ -14,7 +19,7 @@ EPS = 0.05
 """Settling threshold epsilon of the paper (Section 4)."""
 
 
-def _outputs(traj_or_y, C) -> np.ndarray:
+def _outputs(traj_or_y: TrajectoriesOrOutputs, C: npt.ArrayLike | None) -> np.ndarray:
     """Outputs y_i = C x_i as an array (..., N+1, ny)."""
     if isinstance(traj_or_y, Trajectory):
         traj_or_y = [traj_or_y]
@@ -24,13 +29,24 @@ def _outputs(traj_or_y, C) -> np.ndarray:
     if isinstance(traj_or_y, Sequence) and traj_or_y and isinstance(traj_or_y[0], Trajectory):
         if C is None:
             raise ValueError("C is required to compute outputs from trajectories")
-        y = np.stack([t.x for t in traj_or_y]) @ np.asarray(C, dtype=float).T
+        trajectories = cast("Sequence[Trajectory]", traj_or_y)  # (their first is one)
+        y = np.stack([t.x for t in trajectories]) @ np.asarray(C, dtype=float).T
         return y[0] if single else y
     y = np.asarray(traj_or_y, dtype=float)
     return y if C is None else y @ np.asarray(C, dtype=float).T
 
 
-def settling_time(traj_or_y, C=None, eps: float = EPS):
+@overload
+def settling_time(
+    traj_or_y: Trajectory, C: npt.ArrayLike | None = ..., eps: float = ...
+) -> int: ...
+@overload
+def settling_time(
+    traj_or_y: TrajectoriesOrOutputs, C: npt.ArrayLike | None = ..., eps: float = ...
+) -> int | np.ndarray: ...
+def settling_time(
+    traj_or_y: TrajectoriesOrOutputs, C: npt.ArrayLike | None = None, eps: float = EPS
+) -> int | np.ndarray:
     """Output settling time kappa_eps (Section 4 and its footnote).
 
     kappa = min { i in {0, ..., N} : ||y_l||_2 <= eps for all l in {i, ..., N} },

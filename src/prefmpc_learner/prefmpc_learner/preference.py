@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from prefmpc_learner.metrics import EPS, max_abs_u, settling_time
 from prefmpc_learner.trajectory import Trajectory
@@ -22,7 +23,7 @@ def preference_from_scores(kappa_T, umax_T, kappa_S, umax_S):
     return int(p) if p.ndim == 0 else p
 
 
-def prefer(T: Trajectory, S: Trajectory, C, eps: float = EPS) -> int:
+def prefer(T: Trajectory, S: Trajectory, C: npt.ArrayLike, eps: float = EPS) -> int:
     """Pi_kappa(T, S) (eq:results:complex:prefFunc): 1 if T is preferred to S, else 0.
 
     ``C`` is the output matrix used by the settling time (y = C x).
@@ -49,7 +50,7 @@ class PreferenceFunction:
 
     def __init__(
         self,
-        C,
+        C: npt.ArrayLike,
         eps: float = EPS,
         *,
         beta: float | None = None,

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from prefmpc_learner import convex_fit, diagonal_fit
 from prefmpc_learner.convex_fit import log_likelihood
@@ -83,7 +84,15 @@ def cv_folds(n: int, k: int) -> np.ndarray:
     return np.arange(n) % max(1, min(k, n))
 
 
-def _fit_many(config: ALConfig, fT, fS, y, weights, rho, nu: int) -> list:
+def _fit_many(
+    config: ALConfig,
+    fT: np.ndarray,
+    fS: np.ndarray,
+    y: np.ndarray,
+    weights: np.ndarray,
+    rho: npt.ArrayLike,
+    nu: int,
+) -> list:
     """The certified solver of the configured problem: `diagonal_fit` for diagonal matrices with
     the ridge penalty, `convex_fit` (PSD blocks, trace penalty) otherwise."""
     if config.penalty == "ridge":
@@ -106,7 +115,9 @@ def scaled_rho(config: ALConfig, fT: np.ndarray, fS: np.ndarray, nu: int) -> flo
     return config.rho_scale * max(scale, np.finfo(float).tiny)
 
 
-def _rho_by_cv(config: ALConfig, fT, fS, y, nu: int) -> tuple[float, Any, list, dict]:
+def _rho_by_cv(
+    config: ALConfig, fT: np.ndarray, fS: np.ndarray, y: np.ndarray, nu: int
+) -> tuple[float, Any, list, dict]:
     """rho maximizing the K-fold CV log-likelihood over ``rho_grid`` (ties: the larger rho);
     every fit of the grid (K folds and all labels, every rho) in one batched call. Returns rho,
     the fit on every label at it, all fits, and what to report."""

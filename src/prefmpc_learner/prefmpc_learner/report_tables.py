@@ -8,6 +8,7 @@ from fewer seeds than the others (a seed without equal settling times) says "(n=
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from tabulate import tabulate
@@ -31,7 +32,13 @@ def _table(headers: list[str], rows: list[list[Any]]) -> list[str]:
     return [tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True), ""]
 
 
-def _comparison(controllers, meta, names, full, n) -> list[str]:
+def _comparison(
+    controllers: dict[str, dict[str, Any]],
+    meta: dict[str, dict[str, Any]],
+    names: Sequence[str],
+    full: str,
+    n: int,
+) -> list[str]:
     rows = []
     for name in names:
         c = controllers[name]

@@ -32,7 +32,8 @@ import contextlib
 import os
 from collections.abc import Sequence
 from functools import partial
-from typing import NamedTuple
+from types import ModuleType
+from typing import NamedTuple, TypeVar
 
 XLA_CPU_FLAG = "--xla_cpu_multi_thread_eigen"
 """Single-threaded XLA CPU kernels (set at import unless XLA_FLAGS already names the flag):
@@ -48,11 +49,15 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 from scipy.special import expit  # noqa: E402
 
 from prefmpc_learner.trajectory import Trajectory  # noqa: E402
 from prefmpc_mpc.theta import Theta  # noqa: E402
+
+# numpy in, numpy out; jnp in, jnp out
+Params = TypeVar("Params", np.ndarray, jax.Array)
 
 try:  # optional: single-threaded BLAS inside L-BFGS-B (see `_blas_limit`)
     from threadpoolctl import ThreadpoolController
@@ -130,7 +135,7 @@ def _embedding(n: int, diagonal: bool) -> np.ndarray:
     return E
 
 
-def _matrices(params, layout: Layout, xp):
+def _matrices(params: Params, layout: Layout, xp: ModuleType) -> list[Params]:
     """(Q, R, P) from the parameter vector; only matmuls and reshapes (cheap to compile)."""
     nq, nr, _ = layout.sizes()
     blocks = params[:nq], params[nq : nq + nr], params[nq + nr :]
@@ -142,10 +147,11 @@ def _matrices(params, layout: Layout, xp):
         else:
             L = (E @ b).reshape(n, n)
             out.append(L @ L.T)
-    return out
+    # numpy's stubs type `ndarray @ jax.Array` as an ndarray; jax's __rmatmul__ makes it a jax.Array
+    return out  # type: ignore[return-value]
 
 
-def params_to_weights(params, layout: Layout):
+def params_to_weights(params: Params, layout: Layout) -> Params:
     """w = (vec Q, vec R, vec P) from the parameters (jnp in, jnp out; numpy in, numpy out)."""
     xp = jnp if isinstance(params, jax.Array) else np
     return xp.concatenate([M.reshape(-1) for M in _matrices(params, layout, xp)])
@@ -156,7 +162,7 @@ def theta_to_weights(theta: Theta) -> np.ndarray:
     return np.concatenate([np.asarray(M, dtype=float).ravel() for M in (theta.Q, theta.R, theta.P)])
 
 
-def params_to_theta(params, layout: Layout, jitter: float = 0.0) -> Theta:
+def params_to_theta(params: npt.ArrayLike, layout: Layout, jitter: float = 0.0) -> Theta:
     """Theta(Q, R, P) of the parameters, each plus ``jitter`` * I (symmetrized)."""
     mats = _matrices(np.asarray(params, dtype=float), layout, np)
     Q, R, P = (0.5 * (M + M.T) + jitter * np.eye(M.shape[0]) for M in mats)
@@ -187,7 +193,9 @@ def theta_to_params(theta: Theta, layout: Layout) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def random_params(layout: Layout, key=None, scale: float = 1.0) -> np.ndarray:
+def random_params(
+    layout: Layout, key: jax.Array | int | None = None, scale: float = 1.0
+) -> np.ndarray:
     """Random parameters (see the module docstring for the distribution)."""
     n = layout.n_params
     if isinstance(key, jax.Array):
@@ -207,7 +215,9 @@ def random_params(layout: Layout, key=None, scale: float = 1.0) -> np.ndarray:
     return out
 
 
-def objective(params, G, y, mask, reg, layout: Layout):
+def objective(
+    params: jax.Array, G: jax.Array, y: jax.Array, mask: jax.Array, reg: jax.Array, layout: Layout
+) -> jax.Array:
     """reg ||params||^2 + mean_l L(p_l, P(T_l, S_l)) (eq:learn:prob), masked rows ignored.
 
     ``G`` holds phi(S_l) - phi(T_l) per row, so z = G w = sigma(S) - sigma(T).
@@ -218,7 +228,20 @@ def objective(params, G, y, mask, reg, layout: Layout):
 
 
 @partial(jax.jit, static_argnames=("layout", "steps"))
-def _adam(params, G, y, mask, reg, lr, b1, b2, eps, *, layout: Layout, steps: int):
+def _adam(
+    params: jax.Array,
+    G: jax.Array,
+    y: jax.Array,
+    mask: jax.Array,
+    reg: jax.Array,
+    lr: jax.Array,
+    b1: jax.Array,
+    b2: jax.Array,
+    eps: jax.Array,
+    *,
+    layout: Layout,
+    steps: int,
+) -> tuple[jax.Array, jax.Array]:
     _TRACES["adam"] += 1
     grad = jax.grad(objective)
 
@@ -237,7 +260,15 @@ def _adam(params, G, y, mask, reg, lr, b1, b2, eps, *, layout: Layout, steps: in
 
 
 @partial(jax.jit, static_argnames=("layout",))
-def _value_and_grad(params, G, y, mask, reg, *, layout: Layout):
+def _value_and_grad(
+    params: jax.Array,
+    G: jax.Array,
+    y: jax.Array,
+    mask: jax.Array,
+    reg: jax.Array,
+    *,
+    layout: Layout,
+) -> tuple[jax.Array, jax.Array]:
     _TRACES["value_and_grad"] += 1
     return jax.value_and_grad(objective)(params, G, y, mask, reg, layout)
 
@@ -391,15 +422,15 @@ class PreferenceSurrogate:
         self.theta_ = params_to_theta(best, layout, self.jitter)
         return self
 
-    def sigma(self, features) -> np.ndarray:
+    def sigma(self, features: npt.ArrayLike) -> np.ndarray:
         """sigma_theta of trajectories given by their `features` (eq:quad_cost)."""
         return np.asarray(features, dtype=float) @ self.weights_
 
-    def prob(self, features_T, features_S) -> np.ndarray:
+    def prob(self, features_T: npt.ArrayLike, features_S: npt.ArrayLike) -> np.ndarray:
         """P_pi(T, S) = 1 / (1 + exp(sigma(T) - sigma(S))) (eq:prob)."""
         z = self.sigma(features_S) - self.sigma(features_T)
         return expit(z)
 
-    def predict(self, features_T, features_S) -> np.ndarray:
+    def predict(self, features_T: npt.ArrayLike, features_S: npt.ArrayLike) -> np.ndarray:
         """pi_theta(T, S) = 1 if sigma(T) <= sigma(S) else 0 (eq:surrogate)."""
         return (self.sigma(features_T) <= self.sigma(features_S)).astype(int)
