@@ -107,35 +107,38 @@ def bench_training() -> dict[str, float]:
 
 
 def bench_certified_fit() -> dict[str, float]:
-    """prefmpc's fitting work of one iteration at 40 and 300 labels: the 42 certified fits of
-    the CV batch (5 folds + all labels, 7 rho) in one vmapped `diagonal_fit.fit_many` call,
-    against the same 42 problems solved one by one by CVXPY + Clarabel (the baseline)."""
+    """prefmpc's fitting work of one iteration at 40 and 300 labels: the fit at the scaled rho
+    and the 16 bootstrap fits of the posterior (uncertain QS, BALD) in one vmapped
+    `diagonal_fit.fit_many` call, against the same 17 problems solved one by one by CVXPY +
+    Clarabel (the baseline)."""
     import cvxpy as cp
 
     from prefmpc_learner.diagonal_fit import diagonal_columns, fit_many
-    from prefmpc_learner.recipes import cv_folds
+    from prefmpc_learner.recipes import scaled_rho
 
     out: dict[str, float] = {}
-    rhos = np.array(ALConfig().rho_grid)
+    config = ALConfig()
+    rng = np.random.default_rng(0)
     for n in (40, 300):
         fT, fS, y = _dataset(n)
-        folds = cv_folds(n, 5)
-        masks = np.array([*(folds != f for f in range(5)), np.ones(n, bool)], dtype=float)
-        W, R = np.repeat(masks, rhos.size, axis=0), np.tile(rhos, masks.shape[0])
-        fit_many(fT, fS, y, W, R, nu=2)  # compile
+        rho = scaled_rho(config, fT, fS, nu=2)
+        boot = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
+        W = np.vstack([np.ones((1, n)), boot])
+        fit_many(fT, fS, y, W, rho, nu=2)  # compile
         fits = []
         out[f"certified_{n}_jax"] = median_time(
-            lambda: fits.append(fit_many(fT, fS, y, W, R, nu=2))  # noqa: B023
+            lambda: fits.append(fit_many(fT, fS, y, W, rho, nu=2))  # noqa: B023
         )
         out[f"certified_{n}_worst_rel_gap"] = max(f.rel_gap for f in fits[-1])
+        out[f"certified_{n}_max_steps"] = max(f.steps for f in fits[-1])
         G = (fS - fT)[:, diagonal_columns(6, 2)]
 
-        def clarabel(G=G, y=y, W=W, R=R):
-            for s, r in zip(W, R, strict=True):
+        def clarabel(G=G, y=y, W=W, rho=rho):
+            for s in W:
                 d = cp.Variable(G.shape[1], nonneg=True)
                 z = G @ d
                 loss = cp.sum(cp.multiply(s, cp.logistic(z) - cp.multiply(y, z))) / s.sum()
-                cp.Problem(cp.Minimize(loss + r * cp.sum_squares(d))).solve(solver=cp.CLARABEL)
+                cp.Problem(cp.Minimize(loss + rho * cp.sum_squares(d))).solve(solver=cp.CLARABEL)
 
         out[f"certified_{n}_clarabel"] = median_time(clarabel, repeats=1)
     return out

@@ -153,12 +153,13 @@ def section_train(raw: dict[str, Any], quick: bool) -> list[Figure]:
     raw["training"] = {**r, **c}
     certified = [
         Figure(
-            f"prefmpc fits of one iteration (42, CV batch), {n} labels",
+            f"prefmpc fits of one iteration (the fit + 16 bootstrap), {n} labels",
             c[f"certified_{n}_jax"],
             "s",
             c[f"certified_{n}_clarabel"],
-            "the same 42 by CVXPY + Clarabel",
-            note=f"worst relative gap {c[f'certified_{n}_worst_rel_gap']:.1e}",
+            "the same 17 by CVXPY + Clarabel",
+            note=f"worst relative gap {c[f'certified_{n}_worst_rel_gap']:.1e}, "
+            f"at most {c[f'certified_{n}_max_steps']:.0f} Newton steps",
         )
         for n in (40, 300)
     ]
@@ -202,7 +203,7 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
             "one seed, run_seed (both recipes)",
             t,
             "s",
-            target=("<=", 12.0),
+            target=("<=", 8.0),
             note="8 runs + best C^0 + test states and curves, batched simulator",
         )
     ]
