@@ -16,6 +16,7 @@ import numpy as np
 
 from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.loop_io import ALResult, SimTask, SimulateRequest
+from prefmpc_learner.peer_loops import make_loop
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import ALConfig, TrajKey, split_generators
 from prefmpc_learner.trajectory import Trajectory, simulate, simulate_batch
@@ -131,6 +132,6 @@ def run_direct(
     oracle = PreferenceFunction(problem.C, config.eps) if oracle is None else oracle
     cache: dict[TrajKey, Trajectory] = {}
     return {
-        s: drive(ALLoop(problem, s, config, loop_rngs[s]), simulator, oracle, cache)
+        s: drive(make_loop(problem, s, config, loop_rngs[s]), simulator, oracle, cache)
         for s in config.strategies
     }

@@ -35,11 +35,11 @@ from prefmpc_common.config import as_dict
 from prefmpc_common.durable_log import DurableLog
 from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import quiet_cleanup
-from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.loop_io import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
+from prefmpc_learner.peer_loops import make_loop
 from prefmpc_learner.problem import ALConfig, split_generators
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
@@ -127,7 +127,7 @@ class LearnerNode(GraphNode):
         self.plant = plant_config.plant()
         rng = np.random.default_rng(self.config.seed)
         problem, generators = split_generators(self.config, self.plant, rng)
-        self.loop = ALLoop(problem, self.strategy, self.config, generators[self.strategy])
+        self.loop = make_loop(problem, self.strategy, self.config, generators[self.strategy])
         self.output = Path(output) if output else None
         self.labels = DurableLog(self.output / "labels.jsonl") if self.output else None
         if resume and self.labels is None:

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from prefmpc_learner.metrics import EPS
-from prefmpc_learner.strategies import STRATEGIES, random_diagonal_theta
+from prefmpc_learner.strategies import AL_STRATEGIES, STRATEGIES, random_diagonal_theta
 from prefmpc_learner.surrogate import PreferenceSurrogate
 from prefmpc_mpc.theta import Theta
 
@@ -84,7 +84,7 @@ class ALConfig:
     horizon: int = 30
     n_steps: int = 30
     diversity: str = "Dp+d"
-    strategies: tuple[str, ...] = STRATEGIES
+    strategies: tuple[str, ...] = AL_STRATEGIES
     seed: int = 0
     eps: float = EPS
     c0_log10_range: tuple[float, float] = (-2.0, 2.0)

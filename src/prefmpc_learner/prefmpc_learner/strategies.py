@@ -14,6 +14,8 @@ from prefmpc_learner.distances import acquisition, intra_pair_distance, pair_dis
 from prefmpc_mpc.theta import Theta
 
 __all__ = [
+    "AL_STRATEGIES",
+    "PEER_STRATEGIES",
     "STRATEGIES",
     "bald",
     "farthest_point",
@@ -22,8 +24,15 @@ __all__ = [
     "select_random",
 ]
 
-STRATEGIES = ("random", "pool", "qs", "full")
-"""Strategy names: random sampling, pool-based AL, query-synthesis AL, all labels ("full")."""
+AL_STRATEGIES = ("random", "pool", "qs", "full")
+"""The strategies of `prefmpc_learner.al_loop.ALLoop`: random sampling, pool-based AL,
+query-synthesis AL, all labels ("full")."""
+PEER_STRATEGIES = ("glisp", "prefbo")
+"""The peers, which learn no objective (`prefmpc_learner.peer_loops`): GLISp and
+preference-based Bayesian optimization."""
+STRATEGIES = AL_STRATEGIES + PEER_STRATEGIES
+"""Every strategy name. A loop's generator is its position here (`split_generators`), so new
+names go at the end: the earlier strategies keep their streams."""
 
 
 def random_diagonal_theta(
