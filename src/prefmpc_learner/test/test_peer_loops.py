@@ -61,7 +61,9 @@ def test_a_peer_spends_the_budget_on_fresh_states_and_records_its_best(plant, st
         assert sa == sb == f"{strategy}/x{k}"  # both from one new initial state
         x0 = loop.states[sa]
         assert np.all((problem.x0_min <= x0) & (x0 <= problem.x0_max))
-        assert ca != cb and ca.startswith(f"{strategy}/p") and cb.startswith(f"{strategy}/p")
+        assert ca != cb
+        assert ca.startswith(f"{strategy}/p")
+        assert cb.startswith(f"{strategy}/p")
     for cid, theta in res.controllers.items():
         if cid.startswith(f"{strategy}/"):
             w = np.log10(np.concatenate([np.diag(theta.Q), np.diag(theta.R), np.diag(theta.P)]))
@@ -89,7 +91,8 @@ def test_a_peer_is_deterministic_and_leaves_numpy_s_global_generator_alone(plant
         for r in runs
     )
     assert a == b
-    assert runs[0].pairs == runs[1].pairs and runs[0].labels == runs[1].labels
+    assert runs[0].pairs == runs[1].pairs
+    assert runs[0].labels == runs[1].labels
     other = _run(plant, strategy, seed=1)[2]
     assert other.final.theta.to_dict() != runs[0].final.theta.to_dict()
 
@@ -112,7 +115,8 @@ def test_prefbo_recommends_the_map_maximiser_of_the_points_run(plant):
     search = loop.search
     f = np.asarray(search.gp.f)[: len(search.unit)]
     assert res.final.controller_id == f"prefbo/p{int(np.argmax(f))}"
-    assert res.pairs[0][0][0] == "prefbo/p0" and res.pairs[0][1][0] == "prefbo/p1"
+    assert res.pairs[0][0][0] == "prefbo/p0"
+    assert res.pairs[0][1][0] == "prefbo/p1"
     assert len(search.comparisons) == label_budget(SMALL)
     assert res.final.fit["newton_step"] < 1e-8
     assert res.final.loss == pytest.approx(-float(search.gp.loglik) / label_budget(SMALL))

@@ -9,7 +9,7 @@ from scipy.stats import norm, spearmanr
 from prefmpc_learner import pref_gp
 
 
-def _K(X, lengthscale, outputscale):
+def _gram(X, lengthscale, outputscale):
     return np.asarray(pref_gp.kernel(jnp.asarray(X), jnp.asarray(X), lengthscale, outputscale))
 
 
@@ -57,7 +57,7 @@ def test_map_evidence_and_posterior_equal_a_direct_newton_solve():
     y = np.array([1, 0, 1, 1, 0.5, 1, 0, 1.0])  # with a tie and a contradiction
     lengthscale, outputscale = 0.5, 2.0
     gp = pref_gp.fit(X, pairs, y, (lengthscale,), (outputscale,))
-    K = _K(X, lengthscale, outputscale)
+    K = _gram(X, lengthscale, outputscale)
     f, evidence, Kinv, W = _direct_newton(K, pairs, y)
     np.testing.assert_allclose(np.asarray(gp.f)[:7], f, atol=1e-10)
     assert float(gp.log_evidence) == pytest.approx(evidence, abs=1e-10)
@@ -66,7 +66,7 @@ def test_map_evidence_and_posterior_equal_a_direct_newton_solve():
     mean, cov = pref_gp.posterior(gp, jnp.asarray(Xc))
     Kc = np.asarray(pref_gp.kernel(jnp.asarray(Xc), jnp.asarray(X), lengthscale, outputscale))
     A = Kc @ Kinv  # Laplace: mean K_c K^-1 f, cov K_cc - A K A' + A (K^-1 + W)^-1 A'
-    expected = _K(Xc, lengthscale, outputscale) - A @ K @ A.T + A @ np.linalg.inv(Kinv + W) @ A.T
+    expected = _gram(Xc, lengthscale, outputscale) - A @ K @ A.T + A @ np.linalg.inv(Kinv + W) @ A.T
     np.testing.assert_allclose(np.asarray(mean), Kc @ Kinv @ f, atol=1e-10)
     np.testing.assert_allclose(np.asarray(cov), expected, atol=1e-10)
 
