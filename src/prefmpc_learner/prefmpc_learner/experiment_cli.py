@@ -35,7 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--strategies",
         default="random,pool,qs,full",
-        help="comma list of random, pool, qs, full",
+        help="comma list of random, pool, qs, full and the peers glisp (GLISp) and prefbo "
+        "(preference BO), which learn no objective: once per noise level, named glisp, prefbo; "
+        "their budget is every label the others use, --initial-size + --iterations x --batch",
     )
     parser.add_argument(
         "--diversity",

@@ -9,7 +9,7 @@ from typing import Any, NamedTuple
 from prefmpc_learner.distances import DIVERSITY_VARIANTS
 from prefmpc_learner.experiment_output import jsonable
 from prefmpc_learner.problem import ACQUISITIONS, QS_X0, RECIPE_DEFAULTS, RECIPES, ALConfig
-from prefmpc_learner.strategies import STRATEGIES
+from prefmpc_learner.strategies import AL_STRATEGIES, PEER_STRATEGIES, STRATEGIES
 
 __all__ = [
     "BEST_C0",
@@ -72,16 +72,17 @@ class Run(NamedTuple):
     """One AL run of a seed: its name and what makes it."""
 
     name: str
-    recipe: str
+    recipe: str | None  # None for a peer, which learns no objective
     strategy: str
     diversity: str
     flip_prob: float
 
     def al(self, base: ALConfig) -> ALConfig:
         """``base`` for this run; the paper's runs keep the paper's acquisition and QS state
-        (the options of ``base`` are prefmpc's)."""
+        (the options of ``base`` are prefmpc's); a peer's keeps ``base``'s recipe (unused)."""
         paper: dict[str, Any] = RECIPE_DEFAULTS["paper"] if self.recipe == "paper" else {}
-        return dataclasses.replace(base, recipe=self.recipe, diversity=self.diversity, **paper)
+        recipe = self.recipe or base.recipe
+        return dataclasses.replace(base, recipe=recipe, diversity=self.diversity, **paper)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,8 +91,9 @@ class ExperimentConfig:
 
     Attributes:
         seeds: the seeds (each a whole independent experiment).
-        recipes: `RECIPES` to run, each with every strategy.
-        strategies: subset of `STRATEGIES`, in run order.
+        recipes: `RECIPES` to run, each with every AL strategy.
+        strategies: subset of `STRATEGIES`, in run order; the peers (`PEER_STRATEGIES`) run
+            once per noise level, after the recipes' runs (they learn no objective).
         diversity: D^k variants of the pool strategy (`DIVERSITY_VARIANTS`), one run each
             where the pool score uses D^k (see `runs`).
         flip_probs: label noise levels: the oracle flips each label with this probability
@@ -108,7 +110,7 @@ class ExperimentConfig:
 
     seeds: tuple[int, ...] = tuple(range(20))
     recipes: tuple[str, ...] = RECIPES
-    strategies: tuple[str, ...] = STRATEGIES
+    strategies: tuple[str, ...] = AL_STRATEGIES
     diversity: tuple[str, ...] = (DEFAULT_DIVERSITY,)
     flip_probs: tuple[float, ...] = (0.0,)
     beta: float | None = None
@@ -140,22 +142,27 @@ class ExperimentConfig:
         return self.beta is not None or any(p > 0.0 for p in self.flip_probs)
 
     def runs(self) -> tuple[Run, ...]:
-        """Every run of one seed, in run order: by noise level, recipe, strategy, variant.
+        """Every run of one seed, in run order: by noise level, recipe, strategy, variant, then
+        the peers of that noise level.
 
-        Names: "<recipe>/<strategy>" ("pool[<variant>]" for the other D^k variants), with
-        "@flip<p>" appended at a noise level p > 0. D^k variants are runs only where the pool
-        score uses D^k: the paper's runs, and prefmpc's with ``al.acquisition == "ud"``.
+        Names: "<recipe>/<strategy>" ("pool[<variant>]" for the other D^k variants), a peer's
+        "<strategy>", with "@flip<p>" appended at a noise level p > 0. D^k variants are runs
+        only where the pool score uses D^k: the paper's runs, and prefmpc's with
+        ``al.acquisition == "ud"``.
         """
         out = []
+        learners = [s for s in self.strategies if s not in PEER_STRATEGIES]
+        peers = [s for s in self.strategies if s in PEER_STRATEGIES]
         for flip in self.flip_probs:
             suffix = f"@flip{flip:g}" if flip > 0.0 else ""
             for recipe in self.recipes:
-                for s in self.strategies:
+                for s in learners:
                     uses_dk = recipe == "paper" or self.al.acquisition == "ud"
                     variants = self.diversity if s == "pool" and uses_dk else (DEFAULT_DIVERSITY,)
                     for v in variants:
                         base = s if s != "pool" or v == DEFAULT_DIVERSITY else f"pool[{v}]"
                         out.append(Run(f"{recipe}/{base}{suffix}", recipe, s, v, flip))
+            out += [Run(f"{s}{suffix}", None, s, DEFAULT_DIVERSITY, flip) for s in peers]
         return tuple(out)
 
     def to_dict(self) -> dict[str, Any]:

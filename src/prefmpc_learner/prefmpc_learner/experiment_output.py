@@ -38,7 +38,7 @@ def dumps(doc: dict[str, Any]) -> str:
 def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     """Write ``results.json``, ``tables.md``, ``fig1_settling.png`` (random, pool, qs of every
     recipe), ``fig2_diversity.png`` (with pool variants), ``fig3_labels.png`` (test settling
-    against labels per noise level). Returns the paths by kind."""
+    against labels per noise level, the peers too). Returns the paths by kind."""
     from prefmpc_learner.figures import plot_curves, plot_test_vs_labels
     from prefmpc_learner.report_tables import tables_markdown
 
@@ -53,7 +53,10 @@ def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     clean = [n for n in runs if meta[n]["flip_prob"] == 0.0]
     fulls = {n: n for n in clean if meta[n]["strategy"] == "full"}
     refs = {**fulls, "best C^0": "best_c0"}
-    main = [n for n in clean if meta[n]["strategy"] != "full" and "[" not in n]
+    # per AL iteration: the recipes' runs only (a peer's iteration is a label, from 1)
+    main = [
+        n for n in clean if meta[n]["strategy"] != "full" and "[" not in n and meta[n]["recipe"]
+    ]
     paths["fig1"] = out / "fig1_settling.png"
     plot_curves(summary, main, paths["fig1"], "Settling time on the evaluation states per AL "
                 "iteration (Fig. 1)", refs)  # fmt: skip

@@ -19,6 +19,9 @@ Documented choices:
   the paper's recipe under label noise make QPs that cost up to 10x more to solve). Only the
   final theta is used for the headline numbers; nothing on the test states feeds back into
   learning or selection.
+- ``timing["loop"][run]``: the wall time of the run's loop alone (its simulations, labels and
+  fits; the trajectories another run of the seed already made are cached), for the wall time
+  per label.
 """
 
 from __future__ import annotations
@@ -30,11 +33,11 @@ from typing import Any, cast
 
 import numpy as np
 
-from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.direct import BatchSimulator, drive
 from prefmpc_learner.experiment_config import BEST_C0, ExperimentConfig
 from prefmpc_learner.experiment_stats import compare_to_full
 from prefmpc_learner.metrics import max_abs_u, settling_time
+from prefmpc_learner.peer_loops import make_loop
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import split_generators
 from prefmpc_learner.trajectory import simulate_batch
@@ -96,7 +99,8 @@ def run_seed(
     score = _Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
     caches: dict[float, dict] = {}
     runs: dict[str, dict[str, Any]] = {}
-    timing: dict[str, float] = {}
+    timing: dict[str, Any] = {}
+    loop_s: dict[str, float] = {}
     tests: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     for run in config.runs():
@@ -110,8 +114,9 @@ def run_seed(
             oracle = PreferenceFunction(problem.C, al.eps)
         loop_rng = np.random.default_rng(loop_seeds[run.strategy])
         cfg = run.al(al)
-        loop = ALLoop(problem, run.strategy, cfg, loop_rng, run.name)
+        loop = make_loop(problem, run.strategy, cfg, loop_rng, run.name)
         res = drive(loop, simulator, oracle, caches.setdefault(run.flip_prob, {}))
+        loop_s[run.name] = time.perf_counter() - t0
         final = res.final
         curve = [score(h.theta, test_x0[: config.n_curve]) for h in res.history[:-1]]
         tests[run.name] = score(final.theta, test_x0)
@@ -178,6 +183,7 @@ def run_seed(
         full: compare_to_full(*tests[BEST_C0], *tests[full]) for full in fulls.values()
     }
     timing["total"] = time.perf_counter() - t_seed
+    timing["loop"] = loop_s
     return {
         "strategies": runs,
         "best_c0": best_c0,

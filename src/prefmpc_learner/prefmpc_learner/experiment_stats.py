@@ -16,6 +16,9 @@ Documented choices:
 - Paired differences: per seed, controller minus reference (the runs share the seed's
   problem, test states and loop generator), then `ci95`; against "random" and against the best
   C^0, each within the same recipe and noise level.
+- Test settling at n labels (`LABEL_MARKS`): per seed, theta^k's mean settling on the first
+  ``n_curve`` test states at the history entry with exactly n labels, then `ci95`; a run whose
+  history has no such entry (an AL loop below |D^0|, a budget below n) has none.
 - Labels to a target: per seed, the smallest number of labels at which theta^k's mean
   settling on the first ``n_curve`` test states is at most the target's on the same states (the
   best C^0, or "full" of the same recipe and noise); a seed where the run never reaches it
@@ -34,7 +37,10 @@ import numpy.typing as npt
 from prefmpc_learner.experiment_config import BEST_C0
 from prefmpc_learner.preference import preference_from_scores
 
-__all__ = ["ci95", "compare_to_full", "summarize"]
+__all__ = ["LABEL_MARKS", "ci95", "compare_to_full", "summarize"]
+
+LABEL_MARKS = (10, 20, 40, 80)
+"""Label counts at which the runs' test settling is tabulated."""
 
 
 def ci95(values: Iterable[float | None]) -> dict[str, Any]:
@@ -131,6 +137,21 @@ def _curves(blocks: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _at_labels(blocks: list[dict[str, Any]]) -> dict[str, Any]:
+    """`ci95` over seeds of the test-curve mean settling at each of `LABEL_MARKS` reached."""
+    out = {}
+    for n in LABEL_MARKS:
+        values = [
+            dict(
+                zip(b["test_curve"]["n_labels"], b["test_curve"]["mean_settling"], strict=True)
+            ).get(n)
+            for b in blocks
+        ]
+        if all(v is not None for v in values):
+            out[str(n)] = ci95(values)
+    return out
+
+
 def _labels_to(block: dict[str, Any], target: float) -> int | None:
     curve = block["test_curve"]
     for n, value in zip(curve["n_labels"], curve["mean_settling"], strict=True):
@@ -145,8 +166,9 @@ def _reached(values: list[int | None]) -> dict[str, Any]:
 
 
 def summarize(doc: dict[str, Any]) -> dict[str, Any]:
-    """The "summary" block: per controller `ci95` of every per-seed number; curves; paired
-    differences against "random" and the best C^0; labels needed to reach the targets."""
+    """The "summary" block: per controller `ci95` of every per-seed number; curves; test
+    settling at `LABEL_MARKS`; paired differences against "random" and the best C^0; labels
+    needed to reach the targets."""
     seeds = list(doc["seeds"].values())
     runs = list(seeds[0]["strategies"])
     meta = {n: seeds[0]["strategies"][n] for n in runs}
@@ -182,6 +204,7 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
         sum(row["test_unsettled"] for row in numbers[BEST_C0])
     )
     curves = {n: _curves([s["strategies"][n] for s in seeds]) for n in runs}
+    at_labels = {n: _at_labels([s["strategies"][n] for s in seeds]) for n in runs}
 
     def paired(a: str, b: str) -> dict[str, Any]:
         return {
@@ -215,6 +238,7 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
     return {
         "controllers": controllers,
         "curves": curves,
+        "at_labels": at_labels,
         "paired_vs_random": vs_random,
         "paired_vs_best_c0": vs_best,
         "labels_to_target": targets,

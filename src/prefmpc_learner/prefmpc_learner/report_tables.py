@@ -11,7 +11,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from tabulate import tabulate
+
+from prefmpc_learner.experiment_stats import LABEL_MARKS, ci95
 
 __all__ = ["fmt", "tables_markdown"]
 
@@ -54,6 +57,27 @@ def _comparison(
     headers = ["model", "Avg", "Max", "Min", "equal settling", "preferred & equal",
                "preferred over full", "test mean settling", "test max settling"]  # fmt: skip
     return _table(headers, rows)
+
+
+def _against_labels(doc: dict[str, Any], n: int) -> list[str]:
+    """Test settling (curve states) at `LABEL_MARKS` labels per run, the best C^0 on the same
+    states, and each run's loop wall time per label (from the timing, when present)."""
+    summary, n_curve = doc["summary"], doc["config"]["n_curve"]
+    loops = [t.get("loop", {}) for t in (doc.get("timing") or {}).get("per_seed_s", {}).values()]
+    rows = []
+    for name, cells in (summary.get("at_labels") or {}).items():
+        labels = summary["controllers"][name]["n_labels"]
+        wall = ci95([loop[name] / labels for loop in loops if name in loop])
+        rows.append([name, *(fmt(cells.get(str(m)), 2, n) for m in LABEL_MARKS), fmt(wall, 3)])
+    best = ci95([float(np.mean(s["best_c0"]["final"]["test"]["settling"][:n_curve]))
+                 for s in doc["seeds"].values()])  # fmt: skip
+    rows.append(["best C^0", *(fmt(best, 2, n) for _ in LABEL_MARKS), "—"])
+    out = [f"## Test settling against labels (the first {n_curve} test states)", "",
+           "theta^k of the history entry with exactly that many labels (n/a: none; the AL "
+           "runs start at |D^0| labels, the peers at 1). Wall time per label: the run's loop "
+           "(its simulations, labels and fits; trajectories another run of the seed made are "
+           "reused) divided by its labels, in seconds.", ""]  # fmt: skip
+    return out + _table(["run", *(f"{m} labels" for m in LABEL_MARKS), "wall s / label"], rows)
 
 
 def _labels(ctrl: dict[str, Any]) -> str:
@@ -125,6 +149,7 @@ def tables_markdown(doc: dict[str, Any]) -> str:
                 row += ["—", "—"] if r is None else [f"{r['reached']}/{r['of']}", fmt(r, 1)]
             rows.append(row)
         out += _table(["run", "reached best C^0", "labels", "reached full", "labels"], rows)
+    out += _against_labels(doc, n)
     fulls = [r for r in runs if meta[r]["strategy"] == "full"]
     for full in fulls:
         group = (meta[full]["recipe"], meta[full]["flip_prob"])

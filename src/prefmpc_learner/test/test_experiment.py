@@ -236,3 +236,37 @@ def test_one_seed_tables_say_no_ci(tmp_path):
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["config"]["runs"] == ["prefmpc/pool", "prefmpc/full"]
     assert doc["summary"]["paired_vs_random"] == {}
+
+
+def test_the_peers_run_once_per_noise_level_beside_the_recipes(tmp_path):
+    """glisp and prefbo: no recipe, named by the strategy, every label in their curves; the
+    tables give test settling at 10 labels (the budget: 8 + 2) and wall time per label."""
+    args = list(TINY)
+    args[args.index("--initial-size") + 1] = "8"
+    args = [*args, "--strategies", "random,glisp,prefbo", "--diversity", "Dp+d", "--jobs", "1",
+            "--recipes", "prefmpc", "--flip-probs", "0,0.2"]  # fmt: skip
+    assert _run([*args, "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    names = ["prefmpc/random", "glisp", "prefbo"]
+    assert doc["config"]["runs"] == [*names, *(f"{n}@flip0.2" for n in names)]
+    for seed in doc["seeds"].values():
+        for name in ("glisp", "prefbo@flip0.2"):
+            run = seed["strategies"][name]
+            assert run["recipe"] is None
+            assert run["n_labels"] == 10
+            assert run["test_curve"]["n_labels"] == list(range(1, 11))
+    at = doc["summary"]["at_labels"]
+    assert set(at["glisp"]) == {"10"}
+    assert set(at["prefmpc/random"]) == {"10"}
+    assert at["prefbo"]["10"]["n"] == 2
+    assert "glisp" not in doc["summary"]["paired_vs_random"]
+    assert set(doc["summary"]["labels_to_target"]["glisp"]) == {"best_c0"}
+    assert all(
+        set(t["loop"]) == set(doc["config"]["runs"]) for t in doc["timing"]["per_seed_s"].values()
+    )
+    tables = (tmp_path / "tables.md").read_text()
+    assert "## Test settling against labels" in tables
+    section = tables[tables.index("## Test settling against labels") :].splitlines()
+    row = next(line for line in section if line.startswith("| glisp@flip0.2 "))
+    assert row.count("n/a") == 3
+    assert "±" in row
