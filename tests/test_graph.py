@@ -70,6 +70,8 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
         ("pool", {"recipe": "prefmpc", "acquisition": "bald"}),
         ("pool", {"recipe": "prefmpc", "acquisition": "ud"}),
         ("qs", {"recipe": "prefmpc", "qs_x0": "farthest"}),
+        ("glisp", {}),
+        ("prefbo", {}),
     ],
 )
 def test_every_recipe_and_strategy_through_the_graph_equals_the_direct_simulation(
