@@ -1,4 +1,5 @@
-"""Benchmarks of prefmpc_learner: training at 40 and 300 labels, one AL iteration per strategy.
+"""Benchmarks of prefmpc_learner: training at 40 and 300 labels, one AL iteration per strategy,
+the time per label of the peers (GLISp, preference BO).
 
 Run ``python bench/bench_learner.py`` (PYTHONPATH with the three src/ packages). Every function
 returns a dict of figures (seconds unless named otherwise); the machine is shared and noisy, so
@@ -17,8 +18,10 @@ from timing import median_time
 from prefmpc_learner.al_loop import ALLoop
 from prefmpc_learner.direct import BatchSimulator, run_direct
 from prefmpc_learner.loop_io import LabelRequest
+from prefmpc_learner.peer_loops import label_budget, make_loop
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import ALConfig, make_problem
+from prefmpc_learner.strategies import PEER_STRATEGIES
 from prefmpc_learner.surrogate import Layout, PreferenceSurrogate, features, params_to_weights
 from prefmpc_learner.trajectory import simulate
 from prefmpc_mpc.mpc import MPC
@@ -190,6 +193,33 @@ def bench_iteration(runs=ITERATION_RUNS) -> dict[str, float]:
     return out
 
 
+def bench_peer_labels(strategies=PEER_STRATEGIES) -> dict[str, float]:
+    """Wall time per label of each peer (label in to next query ready: its learning, its next
+    proposal, the episodes of the query and of a new best on the evaluation states), mean and
+    max over every label of a run at the paper's budget (|D^0| + 20 = 40 labels), on the core
+    with the experiment's batched simulator; a first run compiles (JAX, numba)."""
+    plant = oscillating_masses()
+    oracle = PreferenceFunction(plant.C)
+    cfg = ALConfig()
+    problem = make_problem(cfg, plant, np.random.default_rng(0))
+    out: dict[str, float] = {}
+    for strategy in strategies:
+        for rep in range(2):
+            loop = make_loop(problem, strategy, cfg, np.random.default_rng(rep))
+            simulator, cache, times = BatchSimulator(plant, cfg.horizon), {}, []
+            while (request := loop.next_request()) is not None:
+                t0 = time.perf_counter()
+                _answer(loop, simulator, oracle, cache)
+                if isinstance(request, LabelRequest):
+                    while not isinstance(loop.next_request(), LabelRequest | None):
+                        _answer(loop, simulator, oracle, cache)
+                    times.append(time.perf_counter() - t0)
+        assert len(times) == label_budget(cfg)
+        out[f"label_{strategy}_mean"] = statistics.fmean(times)
+        out[f"label_{strategy}_max"] = max(times)
+    return out
+
+
 def _answer(loop, simulator, oracle, cache) -> None:
     """Answer the current request of ``loop`` (as `drive` does, one request only)."""
     request = loop.next_request()
@@ -217,7 +247,7 @@ def bench_seed() -> dict[str, float]:
 
 
 def main() -> None:
-    for fn in (bench_training, bench_iteration, bench_seed):
+    for fn in (bench_training, bench_iteration, bench_peer_labels, bench_seed):
         for key, value in fn().items():
             print(f"{key:40s} {value:10.4f}")
 

@@ -12,7 +12,8 @@ Sections (``--only`` takes a comma-separated subset, in this order):
 * ``train``: one training at 40 and 300 labels, jitted vs the numpy baseline
   (`bench_learner.bench_training`).
 * ``iteration``: one AL iteration (label in to next query ready) per recipe and strategy
-  (`bench_learner.bench_iteration`).
+  (`bench_learner.bench_iteration`), and the peers' time per label, mean over a 40-label run
+  (`bench_learner.bench_peer_labels`), beside prefmpc's random sampling of the same run.
 * ``seed``: one whole seed: `prefmpc_learner.experiment_seed.run_seed` (both recipes, every
   run, best C^0, test evaluation); and `run_direct(ALConfig(seed=s))` with the batched
   simulator vs the per-step MPC (the baseline; skipped with ``--quick``).
@@ -182,10 +183,26 @@ def section_iteration(raw: dict[str, Any], quick: bool) -> list[Figure]:
 
     r = bench_learner.bench_iteration()
     raw["iteration"] = r
-    return [
+    peers = bench_learner.bench_peer_labels()
+    raw["peer_labels"] = peers
+    out = [
         Figure(f"AL iteration, {k.removeprefix('iteration_')}", v, "s", target=("<=", 0.3))
         for k, v in r.items()
     ]
+    base = r["iteration_prefmpc_random"]
+    out += [
+        Figure(
+            f"time per label, {s} (mean of 40)",
+            peers[f"label_{s}_mean"],
+            "s",
+            base,
+            "AL iteration, prefmpc random",
+            target=("<=", 0.3),
+            note=f"max {peers[f'label_{s}_max']:.3f} s",
+        )
+        for s in ("glisp", "prefbo")
+    ]
+    return out
 
 
 def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
