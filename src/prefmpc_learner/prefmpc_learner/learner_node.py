@@ -39,8 +39,9 @@ from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STR
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.loop_io import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
-from prefmpc_learner.peer_loops import make_loop
+from prefmpc_learner.peer_loops import label_budget, make_loop
 from prefmpc_learner.problem import ALConfig, split_generators
+from prefmpc_learner.strategies import PEER_STRATEGIES
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Episode, LearnerStatus, ObjectiveParams
@@ -128,6 +129,9 @@ class LearnerNode(GraphNode):
         rng = np.random.default_rng(self.config.seed)
         problem, generators = split_generators(self.config, self.plant, rng)
         self.loop = make_loop(problem, self.strategy, self.config, generators[self.strategy])
+        # history entries to come: one per iteration, or a peer's one per label
+        peer = self.strategy in PEER_STRATEGIES
+        self.steps = label_budget(self.config) if peer else self.config.iterations
         self.output = Path(output) if output else None
         self.labels = DurableLog(self.output / "labels.jsonl") if self.output else None
         if resume and self.labels is None:
@@ -348,7 +352,7 @@ class LearnerNode(GraphNode):
             record.theta, record.controller_id, self.strategy, record.iteration
         )
         self.get_logger().info(
-            f"iteration {record.iteration}/{self.config.iterations}: {record.n_labels} labels, "
+            f"iteration {record.iteration}/{self.steps}: {record.n_labels} labels, "
             f"loss {record.loss:.4g}, evaluation settling mean "
             f"{np.mean(record.eval_settling):.2f} max {int(np.max(record.eval_settling))}"
         )
@@ -437,7 +441,7 @@ class LearnerNode(GraphNode):
         msg = LearnerStatus(
             state=state,
             strategy=self.strategy,
-            iterations=self.config.iterations,
+            iterations=self.steps,
             n_labels=len(self.loop.labels),
             loss=float("nan"),
             theta_version=self.version,
