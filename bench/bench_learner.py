@@ -206,7 +206,9 @@ def bench_peer_labels(strategies=PEER_STRATEGIES) -> dict[str, float]:
     for strategy in strategies:
         for rep in range(2):
             loop = make_loop(problem, strategy, cfg, np.random.default_rng(rep))
-            simulator, cache, times = BatchSimulator(plant, cfg.horizon), {}, []
+            simulator = BatchSimulator(plant, cfg.horizon)
+            cache: dict = {}
+            times: list[float] = []
             while (request := loop.next_request()) is not None:
                 t0 = time.perf_counter()
                 _answer(loop, simulator, oracle, cache)

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, Protocol
 
 import numpy as np
@@ -193,14 +193,19 @@ class PrefBOSearch:
         y = np.array([c[2] for c in self.comparisons])
         self.gp = pref_gp.fit(np.stack(self.unit), pairs, y)
 
+    def _fitted(self) -> pref_gp.PairwiseGP:
+        if self.gp is None:
+            raise RuntimeError("prefbo has no fit before its first label")
+        return self.gp
+
     def best(self) -> int:
-        return int(np.argmax(np.asarray(self.gp.f)[: len(self.unit)]))
+        return int(np.argmax(np.asarray(self._fitted().f)[: len(self.unit)]))
 
     def loss(self) -> float:
-        return -float(self.gp.loglik) / len(self.comparisons)
+        return -float(self._fitted().loglik) / len(self.comparisons)
 
     def fit_info(self) -> dict[str, Any]:
-        gp = self.gp
+        gp = self._fitted()
         return {
             "recipe": "prefbo",
             "lengthscale": float(gp.lengthscale),
@@ -212,7 +217,9 @@ class PrefBOSearch:
         }
 
 
-SEARCHES = dict(zip(PEER_STRATEGIES, (GLISpSearch, PrefBOSearch), strict=True))
+SEARCHES: dict[str, Callable[[int, ALConfig, np.random.Generator], Search]] = dict(
+    zip(PEER_STRATEGIES, (GLISpSearch, PrefBOSearch), strict=True)
+)
 """The search of each peer strategy."""
 
 

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import cho_solve, solve_triangular
 from jax.scipy.stats import norm
+from jax.typing import ArrayLike
 
 from prefmpc_learner import surrogate  # noqa: F401  (float64 and single-threaded XLA first)
 from prefmpc_learner.surrogate import capacity
@@ -57,6 +58,10 @@ OUTPUTSCALES = (0.25, 1.0, 4.0, 16.0)
 """Prior variances of f tried (the probit noise is 1)."""
 
 
+Carry = tuple[jax.Array, jax.Array, jax.Array]
+"""Newton's loop state: (iterations, alpha, norm of the last step)."""
+
+
 class PairwiseGP(NamedTuple):
     """The Laplace posterior of one fit (arrays padded to the capacities).
 
@@ -80,17 +85,17 @@ class PairwiseGP(NamedTuple):
     iterations: jax.Array
 
 
-def kernel(A: jax.Array, B: jax.Array, lengthscale, outputscale) -> jax.Array:
+def kernel(A: jax.Array, B: jax.Array, lengthscale: ArrayLike, outputscale: ArrayLike) -> jax.Array:
     """Squared-exponential kernel matrix k(A_i, B_j)."""
     d2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
-    return outputscale * jnp.exp(-0.5 * d2 / lengthscale**2)
+    return jnp.asarray(outputscale) * jnp.exp(-0.5 * d2 / jnp.asarray(lengthscale) ** 2)
 
 
-def _loglik(z, y, mask):
+def _loglik(z: jax.Array, y: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.sum(mask * (y * norm.logcdf(z) + (1.0 - y) * norm.logcdf(-z)))
 
 
-def _derivatives(z, y, mask):
+def _derivatives(z: jax.Array, y: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
     """dL/dz and Lambda = -d^2 L/dz^2 per comparison (inverse Mills ratio r = phi / Phi)."""
     r_pos = jnp.exp(norm.logpdf(z) - norm.logcdf(z))
     r_neg = jnp.exp(norm.logpdf(z) - norm.logcdf(-z))
@@ -99,29 +104,36 @@ def _derivatives(z, y, mask):
     return mask * g, mask * lam
 
 
-def _diff(v, pairs):
+def _diff(v: jax.Array, pairs: jax.Array) -> jax.Array:
     """D v: (v_a - v_b) / sqrt(2) per comparison (along the first axis)."""
     return (v[pairs[:, 0]] - v[pairs[:, 1]]) / math.sqrt(2.0)
 
 
-def _diff_t(w, pairs, n):
+def _diff_t(w: jax.Array, pairs: jax.Array, n: int) -> jax.Array:
     """D' w: the adjoint of `_diff`."""
     out = jnp.zeros((n, *w.shape[1:]), dtype=w.dtype)
     return out.at[pairs[:, 0]].add(w / math.sqrt(2.0)).at[pairs[:, 1]].add(-w / math.sqrt(2.0))
 
 
-def _fit_one(X, pairs, y, mask, lengthscale, outputscale):
+def _fit_one(
+    X: jax.Array,
+    pairs: jax.Array,
+    y: jax.Array,
+    mask: jax.Array,
+    lengthscale: jax.Array,
+    outputscale: jax.Array,
+) -> PairwiseGP:
     n = X.shape[0]
     K = kernel(X, X, lengthscale, outputscale)
     DK = _diff(K, pairs)  # (m, n) = D K
     DKD = _diff(DK.T, pairs)  # (m, m) = D K D'
     eye = jnp.eye(pairs.shape[0])
 
-    def psi(alpha):
+    def psi(alpha: jax.Array) -> jax.Array:
         f = K @ alpha
         return -_loglik(_diff(f, pairs), y, mask) + 0.5 * alpha @ f
 
-    def newton(alpha):
+    def newton(alpha: jax.Array) -> jax.Array:
         z = DK @ alpha
         g, lam = _derivatives(z, y, mask)
         s = jnp.sqrt(lam)
@@ -129,19 +141,21 @@ def _fit_one(X, pairs, y, mask, lengthscale, outputscale):
         b = _diff_t(lam * z + g, pairs, n)  # W f + D' g
         return b - _diff_t(s * cho_solve((chol, True), s * (DK @ b)), pairs, n)
 
-    def body(carry):
+    def body(
+        carry: tuple[jax.Array, jax.Array, jax.Array],
+    ) -> tuple[jax.Array, jax.Array, jax.Array]:
         it, alpha, _ = carry
         direction = newton(alpha) - alpha
         values = jax.vmap(lambda t: psi(alpha + t * direction))(STEPS)
         t = STEPS[jnp.argmin(values)]
         return it + 1, alpha + t * direction, t * jnp.linalg.norm(direction)
 
-    def unfinished(carry):
+    def unfinished(carry: Carry) -> jax.Array:
         it, _, step = carry
         return (it < NEWTON_ITERATIONS) & (step > STEP_TOL)
 
     iterations, alpha, step = jax.lax.while_loop(
-        unfinished, body, (0, jnp.zeros(n), jnp.asarray(jnp.inf))
+        unfinished, body, (jnp.asarray(0), jnp.zeros(n), jnp.asarray(jnp.inf))
     )
     f = K @ alpha
     z = _diff(f, pairs)
