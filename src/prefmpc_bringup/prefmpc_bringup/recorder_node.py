@@ -62,6 +62,7 @@ from prefmpc_bringup.bag_writer import BagWriteError, BagWriter
 from prefmpc_common import names
 from prefmpc_common.interfaces import message_class
 from prefmpc_common.node import GraphNode
+from prefmpc_common.spin import interrupt_once
 
 # Deep enough that a lockstep burst is not dropped between two drains or while a chunk is written.
 QUEUE_DEPTH = 1000
@@ -284,19 +285,16 @@ class Recorder(GraphNode):
         self.bag.close()
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
 def main(args: list[str] | None = None) -> int:
     """Record until SIGINT or SIGTERM (exit 0, bag closed); external shutdown exits 1, a bag
     that cannot be written (full disk, read-only) EXIT_CANNOT_WRITE at once.
 
     rclpy's own signal handlers are off: they turn both signals into ExternalShutdownException.
-    Python's handlers run between callbacks, so the wall-clock flush timer bounds the delay.
+    Python's handlers run between callbacks, so the wall-clock flush timer bounds the delay;
+    only the first signal interrupts, so a burst of them cannot cut the bag's closing short.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
+    interrupt_once(signal.SIGINT, signal.SIGTERM)
     try:
         recorder = Recorder()
     except (FileExistsError, ValueError) as error:

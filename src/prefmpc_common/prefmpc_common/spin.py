@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import signal
+import threading
 from collections.abc import Callable
+from types import FrameType
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -11,22 +13,48 @@ from rclpy.node import Node
 
 
 def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Spin the node `make_node()` until Ctrl-C (exit 0) or an external shutdown (exit 1)."""
+    """Spin the node `make_node()` until Ctrl-C (exit 0) or an external shutdown (exit 1).
+
+    rclpy's own SIGINT handler shuts the context down as well as raising KeyboardInterrupt, so
+    a Ctrl-C can surface as either exception, whichever the executor meets first; a Ctrl-C is
+    told apart by `interrupt_once`, so its exit is always 0.
+    """
+    interrupted = interrupt_once(signal.SIGINT)
     rclpy.init(args=args)
     node = None
+    external = False
     try:
-        node = make_node()
-        rclpy.spin(node)
+        try:
+            node = make_node()
+            rclpy.spin(node)
+        except ExternalShutdownException:
+            external = True
     except KeyboardInterrupt:
         pass
-    except ExternalShutdownException:
-        return 1
     finally:
         quiet_cleanup()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if external and not interrupted.is_set() else 0
+
+
+def interrupt_once(*signums: int) -> threading.Event:
+    """Handle ``signums`` in Python (SIGINT before `rclpy.init`, which chains to it): set the
+    returned event, and raise KeyboardInterrupt at the first signal only, so a burst of them
+    (a terminal's Ctrl-C, then ``ros2 launch``'s SIGINT, a supervisor's SIGTERM) cannot
+    interrupt the cleanup that the first one started."""
+    seen = threading.Event()
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        first = not seen.is_set()
+        seen.set()
+        if first:
+            raise KeyboardInterrupt
+
+    for signum in signums:
+        signal.signal(signum, handler)
+    return seen
 
 
 def quiet_cleanup() -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -34,7 +35,7 @@ from prefmpc_common import names, qos
 from prefmpc_common.config import as_dict
 from prefmpc_common.durable_log import DurableLog
 from prefmpc_common.node import GraphNode
-from prefmpc_common.spin import quiet_cleanup
+from prefmpc_common.spin import interrupt_once, quiet_cleanup
 from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.loop_io import IterationRecord, SimTask, SimulateRequest
@@ -505,6 +506,7 @@ class LearnerNode(GraphNode):
 
 def main(args: list[str] | None = None) -> int:
     """Run one AL loop and exit: 0 when it finished, 1 when it stopped on an error."""
+    interrupt_once(signal.SIGINT)  # a burst of Ctrl-C raises once
     rclpy.init(args=args)
     node = None
     try:
