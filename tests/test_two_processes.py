@@ -28,8 +28,14 @@ def test_topic_and_service_across_processes(ros_context, executor):
         reset = node.create_client(ResetEpisode, "/peer/reset")
         spin_until(executor, lambda: state.get_subscription_count() == 1, timeout=60)
         spin_until(executor, lambda: node.count_publishers("/peer/control") == 1, timeout=60)
-        state.publish(PlantState(episode_id=7, step=3, x=[0.5, -0.25, 0.0]))
+        # Graph discovery can run ahead of endpoint matching: the peer's reader may not have
+        # matched this writer yet, and a volatile sample sent before that is lost. Resend until
+        # the echo arrives (the echo of every copy is the same).
+        resend = node.create_timer(
+            0.5, lambda: state.publish(PlantState(episode_id=7, step=3, x=[0.5, -0.25, 0.0]))
+        )
         spin_until(executor, lambda: controls)
+        resend.cancel()
         echoed = controls[0]
         assert (echoed.episode_id, echoed.step, list(echoed.u)) == (7, 3, [0.5, -0.25])
 
