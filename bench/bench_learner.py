@@ -156,6 +156,7 @@ ITERATION_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
     ("prefmpc", "qs", {}),
     ("prefmpc", "pool", {"acquisition": "bald"}),
     ("prefmpc", "pool", {"acquisition": "ud"}),
+    ("prefmpc", "pool", {"acquisition": "margin"}),
     ("prefmpc", "qs", {"qs_x0": "farthest"}),
 )
 
@@ -165,8 +166,8 @@ def bench_iteration(runs=ITERATION_RUNS) -> dict[str, float]:
 
     Measured on the core at the paper's sizes with the experiment's batched simulator, from
     the label of iteration k = 1 told to the first request of iteration 2: retraining (the
-    paper's two fits, or prefmpc's cross-validated certified fit), the evaluation episodes,
-    the stability check and the next selection (with its simulations for QS). D^0 and pool
+    paper's two fits, or prefmpc's certified fit and its bootstrap ensemble), the evaluation
+    episodes, the stability check and the next selection (with its simulations for QS). D^0 and pool
     trajectories are cached as in a real run; code is compiled by a first pass.
     """
     plant = oscillating_masses()

@@ -68,6 +68,7 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
         ("qs", {}),
         ("random", {}),
         ("pool", {"recipe": "prefmpc", "acquisition": "bald"}),
+        ("pool", {"recipe": "prefmpc", "acquisition": "margin", "bagging": False}),
         ("pool", {"recipe": "prefmpc", "acquisition": "ud"}),
         ("qs", {"recipe": "prefmpc", "qs_x0": "farthest"}),
         ("glisp", {}),

@@ -51,7 +51,7 @@ from prefmpc_learner.loop_io import (
 )
 from prefmpc_learner.metrics import max_abs_u, settling_time
 from prefmpc_learner.problem import ALConfig, Problem, TrajKey
-from prefmpc_learner.recipes import Candidate, fit_paper, fit_prefmpc
+from prefmpc_learner.recipes import Candidate, expected_pool_entropy, fit_paper, fit_prefmpc
 from prefmpc_learner.strategies import (
     STRATEGIES,
     bald,
@@ -302,6 +302,15 @@ class ALLoop:
         cfg = self.config
         if self.strategy == "random":
             picks = select_random(len(pool_ids), cfg.n_k, self._rng)
+        elif cfg.acquisition == "eer":
+            model = self._current
+            assert model is not None
+            fT, fS, _ = self._dataset()
+            cT = np.stack([self._feats[self.pairs[i][0]] for i in pool_ids])
+            cS = np.stack([self._feats[self.pairs[i][1]] for i in pool_ids])
+            score = expected_pool_entropy(fT, fS, cT, cS, model.weights, model.fit["rho"],
+                                          self.problem.nu)  # fmt: skip
+            picks = np.argsort(score, kind="stable")[: cfg.n_k]
         elif cfg.acquisition == "bald":
             info = bald(self._z([self.pairs[i] for i in pool_ids]))
             picks = np.argsort(-info, kind="stable")[: cfg.n_k]

@@ -31,8 +31,8 @@ DESCRIPTIONS = {
     "lr": "paper recipe: Adam learning rate",
     "lbfgs_maxiter": "paper recipe: L-BFGS-B iterations",
     "recipe": "how theta is learned: paper or prefmpc",
-    "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc margin), ud (U x D^k), "
-    "margin (U alone) or bald (prefmpc only)",
+    "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc eer), ud (U x D^k), "
+    "margin (U alone), bald or eer (expected error reduction; bald, eer prefmpc only)",
     "qs_x0": "query-synthesis state: auto (the recipe's: paper farthest, prefmpc uncertain), "
     "farthest, uniform or uncertain (expected information gain; prefmpc only)",
     "qs_x0_candidates": "uncertain QS: uniform states tried",
@@ -41,11 +41,12 @@ DESCRIPTIONS = {
     "rho_scale": "prefmpc recipe: rho / mean squared feature difference (rho_rule scaled)",
     "rho_grid": "prefmpc recipe: penalty weights chosen from by cross-validation (rho_rule cv)",
     "cv_folds": "prefmpc recipe: cross-validation folds",
-    "ensemble": "bald: bootstrap fits of the ensemble",
+    "ensemble": "prefmpc recipe: bootstrap fits of the ensemble (bald, uncertain QS, bagging)",
     "terminal": "prefmpc recipe: terminal cost, dare or learned",
     "floor_labels": "prefmpc recipe: eigenvalue floor of Q, R is this over the labels",
     "matrices": "prefmpc recipe: diagonal or full matrices",
     "penalty": "prefmpc recipe: ridge or trace penalty",
+    "bagging": "prefmpc recipe: the MPC gets the mean of the bootstrap ensemble's normalized fits",
 }
 FLAGS = {
     "n_controllers": "controllers",

@@ -35,13 +35,13 @@ __all__ = [
 ]
 
 RECIPES = ("paper", "prefmpc")
-ACQUISITIONS = ("ud", "margin", "bald")
+ACQUISITIONS = ("ud", "margin", "bald", "eer")
 QS_X0 = ("farthest", "uniform", "uncertain")
 AUTO = "auto"
 """``acquisition`` / ``qs_x0`` value meaning: the recipe's own (`RECIPE_DEFAULTS`)."""
 RECIPE_DEFAULTS = {
     "paper": {"acquisition": "ud", "qs_x0": "farthest"},
-    "prefmpc": {"acquisition": "margin", "qs_x0": "uncertain"},
+    "prefmpc": {"acquisition": "eer", "qs_x0": "uncertain"},
 }
 TERMINALS = ("dare", "learned")
 RHO_RULES = ("scaled", "cv")
@@ -67,12 +67,16 @@ class ALConfig:
     labels (a scale-free lower bound that fades as labels accumulate), terminal cost from the
     DARE when ``terminal`` is "dare"). ``diagonal`` is the paper recipe's option.
     ``acquisition`` is the pool score: "ud" (the paper's U x D^k, D^k by ``diversity``),
-    "margin" (U alone: the pair the fit is least sure of) or "bald" (expected information gain
-    under a bootstrap ensemble of ``ensemble`` fits, prefmpc recipe only). ``qs_x0``: how query
-    synthesis picks its state: "farthest" (eq:greedy_dist), "uniform" (the ablation) or
-    "uncertain" (the state and opponent of largest expected information gain under the
-    bootstrap ensemble, among ``qs_x0_candidates`` uniform states; prefmpc only). Both default
-    to "auto", the recipe's own (`RECIPE_DEFAULTS`; prefmpc's measured best, see the README).
+    "margin" (U alone: the pair the fit is least sure of), "bald" (expected information gain
+    under a bootstrap ensemble of ``ensemble`` fits) or "eer" (expected error reduction: the
+    pair whose label most lowers the expected entropy of the pool's labels); "bald" and "eer"
+    are prefmpc recipe only. ``bagging`` (prefmpc recipe): the MPC gets the mean of the
+    ``ensemble`` bootstrap fits' normalized (Q, R, P) instead of the fit on all labels.
+    ``qs_x0``: how query synthesis picks its state: "farthest" (eq:greedy_dist), "uniform"
+    (the ablation) or "uncertain" (the state and opponent of largest expected information gain
+    under the bootstrap ensemble, among ``qs_x0_candidates`` uniform states; prefmpc only).
+    Both default to "auto", the recipe's own (`RECIPE_DEFAULTS`; prefmpc's measured best, see
+    the README).
     """
 
     n_controllers: int = 10
@@ -107,11 +111,15 @@ class ALConfig:
     floor_labels: float = 1.5
     matrices: str = "diagonal"
     penalty: str = "ridge"
+    bagging: bool = True
 
     def __post_init__(self) -> None:
         for name in ("acquisition", "qs_x0"):
             if getattr(self, name) == AUTO and self.recipe in RECIPE_DEFAULTS:
-                object.__setattr__(self, name, RECIPE_DEFAULTS[self.recipe][name])
+                value = RECIPE_DEFAULTS[self.recipe][name]
+                if value == "eer" and self.penalty != "ridge":
+                    value = "margin"  # eer's refit step is the diagonal ridge fit's
+                object.__setattr__(self, name, value)
         choices = {
             "recipe": RECIPES,
             "acquisition": ACQUISITIONS,
@@ -124,8 +132,12 @@ class ALConfig:
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if self.recipe == "paper" and (self.acquisition == "bald" or self.qs_x0 == "uncertain"):
-            raise ValueError("bald and uncertain QS need a posterior: use recipe='prefmpc'")
+        if self.recipe == "paper" and (
+            self.acquisition in ("bald", "eer") or self.qs_x0 == "uncertain"
+        ):
+            raise ValueError("bald, eer and uncertain QS need prefmpc's fit: use recipe='prefmpc'")
+        if self.acquisition == "eer" and self.penalty != "ridge":
+            raise ValueError("eer is implemented for the diagonal ridge fit (penalty='ridge')")
         if self.penalty == "ridge" and self.matrices != "diagonal":
             raise ValueError("the ridge penalty is implemented for diagonal matrices only")
         object.__setattr__(self, "rho_grid", tuple(float(r) for r in self.rho_grid))

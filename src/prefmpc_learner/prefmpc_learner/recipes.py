@@ -23,15 +23,24 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from scipy.special import expit
 
 from prefmpc_learner import convex_fit, diagonal_fit
 from prefmpc_learner.convex_fit import log_likelihood
 from prefmpc_learner.diagonal_fit import diagonal_columns
 from prefmpc_learner.problem import ALConfig
-from prefmpc_mpc.stability import stabilizing_theta
+from prefmpc_mpc.stability import normalized, stabilizing_theta
 from prefmpc_mpc.theta import Theta
 
-__all__ = ["FLOOR_MIN", "Candidate", "cv_folds", "fit_paper", "fit_prefmpc", "scaled_rho"]
+__all__ = [
+    "FLOOR_MIN",
+    "Candidate",
+    "cv_folds",
+    "expected_pool_entropy",
+    "fit_paper",
+    "fit_prefmpc",
+    "scaled_rho",
+]
 
 FLOOR_MIN = 1e-3
 """Smallest floor of Q and R (relative to their mean eigenvalue) given to the MPC."""
@@ -176,13 +185,18 @@ def fit_prefmpc(
         fits = _fit_many(config, fT, fS, y, np.ones((1, n)), rho, nu)
         final, report = fits[0], {}
     ensemble = None
-    if posterior:
+    Q, R, P = final.Q, final.R, final.P
+    if posterior or config.bagging:
         counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
         boot = _fit_many(config, fT, fS, y, counts, rho, nu)
-        ensemble = np.stack([b.w for b in boot])
+        ensemble = np.stack([b.w for b in boot]) if posterior else None
         fits = [*fits, *boot]
+        if config.bagging:  # a member that learned nothing counts as zeros: no opinion
+            zeros = (np.zeros_like(final.Q), np.zeros_like(final.R), np.zeros_like(final.P))
+            members = [normalized(b.Q, b.R, b.P) or zeros for b in boot]
+            Q, R, P = (sum(m[i] for m in members) / len(members) for i in range(3))
     floor = max(FLOOR_MIN, config.floor_labels / n)
-    theta = stabilizing_theta(A, B, final.Q, final.R, final.P, floor=floor,
+    theta = stabilizing_theta(A, B, Q, R, P, floor=floor,
                               terminal=config.terminal)  # fmt: skip
     return Candidate(
         theta=theta,
@@ -194,9 +208,48 @@ def fit_prefmpc(
             "rho_rule": config.rho_rule,
             "rho": rho,
             "floor": floor,
+            "bagged": bool(config.bagging),
             **report,
             "rel_gap": float(final.rel_gap),
             "worst_rel_gap": max(float(f.rel_gap) for f in fits),
             "n_fits": len(fits),
         },
     )
+
+
+def expected_pool_entropy(
+    fT: np.ndarray,
+    fS: np.ndarray,
+    cT: np.ndarray,
+    cS: np.ndarray,
+    weights: np.ndarray,
+    rho: float,
+    nu: int,
+) -> np.ndarray:
+    """Expected error reduction (Roy & McCallum 2001) with the log-loss, for the diagonal ridge
+    fit: for each candidate c, E over y_c ~ expit(z_c) of the candidates' total label entropy
+    after adding (c, y_c), the refit taken as one Newton step from the current certified fit on
+    its free coordinates (those at the bound d_i = 0 stay there), clipped to d >= 0."""
+    nx = round(np.sqrt((fT.shape[1] - nu * nu) / 2))
+    cols = diagonal_columns(nx, nu)
+    d = weights[cols]
+    free = d > 0.0
+    Gl = (fS - fT)[:, cols][:, free]
+    Gc = (cS - cT)[:, cols]
+    n = Gl.shape[0]
+    pl = expit(Gl @ d[free])
+    H = (Gl.T * (pl * (1.0 - pl))) @ Gl / (n + 1) + 2.0 * rho * np.eye(Gl.shape[1])
+    zc = Gc @ d
+    pc = expit(zc)
+    g = Gc[:, free]
+    Hc = H[None] + (pc * (1.0 - pc))[:, None, None] * g[:, :, None] * g[:, None, :] / (n + 1)
+    score = np.zeros(Gc.shape[0])
+    for yc in (1.0, 0.0):
+        grad = (2.0 * rho * d[free][None, :] + (pc - yc)[:, None] * g) / (n + 1)
+        step = np.linalg.solve(Hc, -grad[:, :, None])[:, :, 0]
+        D = np.zeros((Gc.shape[0], d.size))
+        D[:, free] = np.maximum(d[free][None, :] + step, 0.0)
+        Z = D @ Gc.T  # (refit c, candidate j)
+        H_pool = (np.logaddexp(0.0, Z) - Z * expit(Z)).sum(axis=1)
+        score += (pc if yc == 1.0 else 1.0 - pc) * H_pool
+    return score

@@ -106,7 +106,10 @@ def test_ask_tell_protocol(plant):
     assert len(res.history) == SMALL.iterations + 1
 
 
-PREFMPC = ALConfig(**{**SMALL.__dict__, "recipe": "prefmpc", "rho_grid": (1e-3, 1e-1)})
+PREFMPC = ALConfig(
+    **{**SMALL.__dict__, "recipe": "prefmpc", "acquisition": "auto", "qs_x0": "auto",
+       "rho_grid": (1e-3, 1e-1), "ensemble": 4, "qs_x0_candidates": 3}
+)  # fmt: skip
 
 
 @pytest.mark.parametrize("rule", ["scaled", "cv"])
@@ -119,7 +122,8 @@ def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
             assert h.fit["recipe"] == "prefmpc"
             assert h.fit["rho_rule"] == rule
             assert h.fit["worst_rel_gap"] <= 1e-6
-            assert (h.fit["n_fits"] == 1) == (rule == "scaled")
+            assert h.fit["bagged"]  # one fit (scaled) or the grid (cv), and the ensemble
+            assert (h.fit["n_fits"] == 1 + config.ensemble) == (rule == "scaled")
             assert (h.fit["rho"] in PREFMPC.rho_grid) == (rule == "cv")
             assert h.stability["stable"], (name, h.iteration, h.stability)
             assert h.stability["spectral_radius"] < 1.0
@@ -143,8 +147,16 @@ def test_prefmpc_bald_and_uncertain_synthesis(plant):
     assert [h.theta for h in a["qs"].history] == [h.theta for h in b["qs"].history]
 
 
+def test_prefmpc_defaults_and_the_options_each_fit_supports():
+    assert (PREFMPC.acquisition, PREFMPC.qs_x0) == ("eer", "uncertain")
+    assert ALConfig(penalty="trace").acquisition == "margin"  # eer needs the ridge fit
+    with pytest.raises(ValueError, match="ridge"):
+        ALConfig(penalty="trace", acquisition="eer")
+
+
 def test_paper_recipe_rejects_posterior_options():
-    with pytest.raises(ValueError, match="posterior"):
-        ALConfig(recipe="paper", acquisition="bald")
+    for options in ({"acquisition": "bald"}, {"acquisition": "eer"}, {"qs_x0": "uncertain"}):
+        with pytest.raises(ValueError, match="prefmpc's fit"):
+            ALConfig(recipe="paper", **options)
     with pytest.raises(ValueError, match="recipe"):
         ALConfig(recipe="nope")

@@ -1,10 +1,13 @@
-"""Tests of prefmpc_learner.recipes: prefmpc's fit does not depend on the units of x and u."""
+"""Tests of prefmpc_learner.recipes: prefmpc's fit does not depend on the units of x and u; the
+bagged theta; expected error reduction against exact refits."""
 
 import numpy as np
 import pytest
 
+from prefmpc_learner import diagonal_fit
+from prefmpc_learner.diagonal_fit import diagonal_columns
 from prefmpc_learner.problem import ALConfig
-from prefmpc_learner.recipes import fit_prefmpc, scaled_rho
+from prefmpc_learner.recipes import expected_pool_entropy, fit_prefmpc, scaled_rho
 from prefmpc_learner.surrogate import features
 from prefmpc_learner.trajectory import Trajectory
 from prefmpc_plant.model import oscillating_masses
@@ -36,10 +39,59 @@ def test_prefmpc_theta_is_unit_free():
     """Features scaled by a^2 (x and u in other units) give the same MPC theta."""
     plant = oscillating_masses()
     config = ALConfig()
-    rng = np.random.default_rng(0)
     fT, fS, y = _data(1.0)
-    a = fit_prefmpc(config, fT, fS, y, plant.A, plant.B, rng=rng)
-    b = fit_prefmpc(config, 100 * fT, 100 * fS, y, plant.A, plant.B, rng=rng)
+    a = fit_prefmpc(config, fT, fS, y, plant.A, plant.B, rng=np.random.default_rng(0))
+    b = fit_prefmpc(config, 100 * fT, 100 * fS, y, plant.A, plant.B, rng=np.random.default_rng(0))
     assert b.fit["rho"] == pytest.approx(1e4 * a.fit["rho"], rel=1e-12)
     for M in ("Q", "R", "P"):
         np.testing.assert_allclose(getattr(b.theta, M), getattr(a.theta, M), atol=1e-7)
+
+
+def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
+    plant = oscillating_masses()
+    config = ALConfig(ensemble=4)
+    fT, fS, y = _data(1.0)
+    bagged = fit_prefmpc(config, fT, fS, y, plant.A, plant.B, rng=np.random.default_rng(3))
+    counts = np.random.default_rng(3).multinomial(y.size, np.full(y.size, 1 / y.size), size=4)
+    rho = scaled_rho(config, fT, fS, nu=2)
+    boot = diagonal_fit.fit_many(fT, fS, y, counts.astype(float), rho, nu=2)
+    mean_Q = sum(b.Q / ((np.trace(b.Q) + np.trace(b.R)) / 8) for b in boot) / 4
+    s = (np.trace(bagged.theta.Q) - 6 * bagged.fit["floor"]) / np.trace(mean_Q)
+    np.testing.assert_allclose(bagged.theta.Q, s * mean_Q + bagged.fit["floor"] * np.eye(6),
+                               atol=1e-9)  # fmt: skip
+    assert bagged.fit["bagged"]
+    assert bagged.ensemble is None
+    single = fit_prefmpc(ALConfig(bagging=False), fT, fS, y, plant.A, plant.B,
+                         rng=np.random.default_rng(3))  # fmt: skip
+    np.testing.assert_array_equal(bagged.weights, single.weights)  # the acquisition's fit
+
+
+def _entropy(Z):
+    return (np.logaddexp(0.0, Z) - Z / (1.0 + np.exp(-Z))).sum(axis=-1)
+
+
+def test_expected_error_reduction_follows_the_exact_refits():
+    """The one-Newton-step refit ranks candidates as the certified refits on n + 1 labels do."""
+    rng = np.random.default_rng(7)
+    nx, nu, n, nc = 6, 2, 120, 12
+    truth = rng.uniform(0.2, 2.0, size=2 * nx + nu)
+    fT, fS, _ = _data(1.0, n=n + nc)
+    cols = diagonal_columns(nx, nu)
+    z = (fS - fT)[:, cols] @ truth / 40.0
+    y = (rng.random(n + nc) < 1.0 / (1.0 + np.exp(-z))).astype(float)
+    (fT, cT), (fS, cS), y = np.split(fT, [n]), np.split(fS, [n]), y[:n]
+    rho = scaled_rho(ALConfig(), fT, fS, nu)
+    fit = diagonal_fit.fit_many(fT, fS, y, np.ones((1, n)), rho, nu=nu)[0]
+    approx = expected_pool_entropy(fT, fS, cT, cS, fit.w, rho, nu)
+
+    p = 1.0 / (1.0 + np.exp(-(cS - cT) @ fit.w))
+    exact = np.zeros(nc)
+    for label, weight in ((1.0, p), (0.0, 1.0 - p)):
+        refits = [
+            diagonal_fit.fit_many(np.vstack([fT, cT[c]]), np.vstack([fS, cS[c]]),
+                                  np.append(y, label), np.ones((1, n + 1)), rho, nu=nu)[0]
+            for c in range(nc)
+        ]  # fmt: skip
+        exact += weight * _entropy(np.stack([r.w for r in refits]) @ (cS - cT).T)
+    np.testing.assert_allclose(approx, exact, rtol=2e-2)
+    assert np.argmin(approx) == np.argmin(exact)

@@ -28,6 +28,7 @@ __all__ = [
     "StabilityCheck",
     "check_theta",
     "dare_terminal",
+    "normalized",
     "stabilizing_theta",
     "unconstrained_gain",
 ]
@@ -71,18 +72,28 @@ def stabilizing_theta(
     """The MPC theta of a fitted (Q, R, P): normalized, floored, with a DARE terminal cost.
 
     With s = (tr Q + tr R) / (nx + nu) the mean eigenvalue, Q/s + floor I and R/s + floor I
-    (the same minimiser ordering of trajectories up to the floor; s = 0, a fit that learned
-    nothing, gives identities). ``terminal="dare"``: P from `dare_terminal`; "learned": P/s.
+    (the same minimiser ordering of trajectories up to the floor; a fit that learned nothing
+    gives identities). ``terminal="dare"``: P from `dare_terminal`; "learned": P/s.
     """
-    Q, R, P = (0.5 * (np.asarray(M, float) + np.asarray(M, float).T) for M in (Q, R, P))
-    nx, nu = Q.shape[0], R.shape[0]
-    s = (np.trace(Q) + np.trace(R)) / (nx + nu)
-    if not np.isfinite(s) or s <= 0.0:
-        Q, R, P, s = np.eye(nx), np.eye(nu), np.eye(nx), 1.0
-    Qs = Q / s + floor * np.eye(nx)
-    Rs = R / s + floor * np.eye(nu)
-    Ps = dare_terminal(A, B, Qs, Rs) if terminal == "dare" else P / s
+    nx, nu = np.shape(Q)[0], np.shape(R)[0]
+    Q, R, P = normalized(Q, R, P) or (np.eye(nx), np.eye(nu), np.eye(nx))
+    Qs = Q + floor * np.eye(Q.shape[0])
+    Rs = R + floor * np.eye(R.shape[0])
+    Ps = dare_terminal(A, B, Qs, Rs) if terminal == "dare" else P
     return Theta(Q=Qs, R=Rs, P=Ps)
+
+
+def normalized(
+    Q: np.ndarray, R: np.ndarray, P: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(Q, R, P) / s, symmetrized, with s = (tr Q + tr R) / (nx + nu) their mean eigenvalue
+    (sigma's scale is only the logistic's sharpness); None for a fit that learned nothing (s
+    not above the smallest normal float)."""
+    Q, R, P = (0.5 * (np.asarray(M, float) + np.asarray(M, float).T) for M in (Q, R, P))
+    s = (np.trace(Q) + np.trace(R)) / (Q.shape[0] + R.shape[0])
+    if not (np.isfinite(s) and s > np.finfo(float).tiny):
+        return None
+    return Q / s, R / s, P / s
 
 
 def unconstrained_gain(A: np.ndarray, B: np.ndarray, theta: Theta, horizon: int) -> np.ndarray:
