@@ -227,15 +227,15 @@ class BatchMPC:
             setattr(self, name, new)
 
     def _solve(self, sides: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Affine laws of g new active sets ``sides`` (g, n) int8 with the same number of free
-        inputs: (Gh, ok) with U = Gh (x, 1), Gh (g, n, nx+1), and ok (g,) False where the
-        reduced solve is singular.
+        """Affine laws of g new active sets ``sides`` (g, n) int8: (Gh, ok) with U = Gh (x, 1),
+        Gh (g, n, nx+1), and ok (g,) False where the reduced solve is singular.
 
         The reduced system of each set is the one ``MPC._region`` solves, bit for bit: P
         restricted to the free inputs, right-hand side -(F2, P_free,fixed h_fixed) from the same
         matrix-vector product, one LAPACK solve per set (np.linalg.solve over a stack runs the
         same routine per matrix). With ill-conditioned learned thetas a perturbed right-hand
-        side would move the solution by cond(P) times the perturbation.
+        side would move the solution by cond(P) times the perturbation. Sets with the same
+        number of free inputs are solved as one stack; everything else is done once for all.
         """
         g, n = sides.shape
         nx = self.nx
@@ -243,63 +243,66 @@ class BatchMPC:
         Gh = np.zeros((g, n, nx + 1))
         Gh[:, :, nx] = h
         ok = np.ones(g, dtype=bool)
-        nf = int(np.count_nonzero(sides[0] == 0))
-        if nf == 0:
-            return Gh, ok
-        free = np.nonzero(sides == 0)[1].reshape(g, nf)
-        fixed = np.nonzero(sides)[1].reshape(g, n - nf)
-        rows = free[:, :, None]
-        A = self._Pd[rows, free[:, None, :]]  # (g, nf, nf) copies of P, bit-exact
-        rhs = np.empty((g, nf, nx + 1))
-        rhs[:, :, :-1] = self._F2[free]
-        # One matrix-vector product per set (a stacked matmul against a column runs gemv per
-        # item, as P_free,fixed @ h_fixed in MPC._region does).
-        Pk = self._Pd[rows, fixed[:, None, :]]
-        hk = h[np.arange(g)[:, None], fixed]
-        rhs[:, :, -1:] = np.matmul(Pk, hk[:, :, None])
-        np.negative(rhs, out=rhs)
-        try:
-            sol = np.linalg.solve(A, rhs)
-        except np.linalg.LinAlgError:  # find the singular ones
-            sol = np.zeros_like(rhs)
-            for j in range(g):
-                try:
-                    sol[j] = np.linalg.solve(A[j], rhs[j])
-                except np.linalg.LinAlgError:
-                    ok[j] = False
-        Gh[np.arange(g)[:, None], free] = sol
+        is_fixed = sides != 0
+        n_free = n - np.count_nonzero(is_fixed, axis=1)
+        # Per row the free inputs, then the fixed ones, each in increasing order (as np.nonzero).
+        order = np.argsort(is_fixed, axis=1, kind="stable")
+        for nf in np.unique(n_free).tolist():
+            if nf == 0:
+                continue
+            grp = np.flatnonzero(n_free == nf)
+            k = grp.size
+            free, fixed = order[grp, :nf], order[grp, nf:]
+            rows = free[:, :, None]
+            A = self._Pd[rows, free[:, None, :]]  # (k, nf, nf) copies of P, bit-exact
+            rhs = np.empty((k, nf, nx + 1))
+            rhs[:, :, :-1] = self._F2[free]
+            # One matrix-vector product per set (a stacked matmul against a column runs gemv
+            # per item, as P_free,fixed @ h_fixed in MPC._region does).
+            Pk = self._Pd[rows, fixed[:, None, :]]
+            hk = h[grp[:, None], fixed]
+            rhs[:, :, -1:] = np.matmul(Pk, hk[:, :, None])
+            np.negative(rhs, out=rhs)
+            try:
+                sol = np.linalg.solve(A, rhs)
+            except np.linalg.LinAlgError:  # find the singular ones
+                sol = np.zeros_like(rhs)
+                for j in range(k):
+                    try:
+                        sol[j] = np.linalg.solve(A[j], rhs[j])
+                    except np.linalg.LinAlgError:
+                        ok[grp[j]] = False
+            Gh[grp[:, None], free] = sol
         return Gh, ok
 
     def _add(self, sides: np.ndarray, keys: list[bytes]) -> np.ndarray:
         """Solve for the new active sets ``sides`` (g, n), store their laws under new ids and
-        index them by ``keys``; returns the ids, -1 for singular or non-finite ones."""
+        index them by ``keys``; returns the ids, -1 for singular or non-finite ones. Ids are
+        given in order of the number of free inputs, then of ``sides``."""
         n, nx, nu = self.n, self.nx, self.nu
         g = sides.shape[0]
         self._solved += g
+        perm = np.argsort(np.count_nonzero(sides == 0, axis=1), kind="stable")
+        sg = sides[perm]
+        Gh, ok = self._solve(sg)
+        # y = -(P U + F2 x) on the fixed inputs; the law holds w = s y there.
+        Y = np.matmul(self._Pd, Gh)  # one gemm per set
+        Y[:, :, :nx] += self._F2
+        free = (sg == 0)[:, :, None]
+        w = np.where(free, Gh, -sg[:, :, None] * Y)
+        w[:, :, nx] -= np.where(free[:, :, 0], self._mid, 0.0)  # exact if mid = 0
+        ok &= np.isfinite(w).all(axis=(1, 2))
+        m = int(np.count_nonzero(ok))
+        while self._count + m > self._law.shape[0]:
+            self._grow()
+        r = np.arange(self._count, self._count + m)
+        self._count += m
+        self._law[r, :, :n] = w[ok].transpose(0, 2, 1)
+        self._law[r, :, n:] = Gh[ok, :nu].transpose(0, 2, 1)
+        self._fixed[r] = sg[ok] != 0
+        self._side[r] = sg[ok]
         ids = np.full(g, -1, dtype=np.int64)
-        n_free = np.count_nonzero(sides == 0, axis=1)
-        for nf in np.unique(n_free):
-            grp = np.flatnonzero(n_free == nf)
-            sg = sides[grp]
-            Gh, ok = self._solve(sg)
-            # y = -(P U + F2 x) on the fixed inputs; the law holds w = s y there.
-            Y = np.matmul(self._Pd, Gh)
-            Y[:, :, :nx] += self._F2
-            free = (sg == 0)[:, :, None]
-            w = np.where(free, Gh, -sg[:, :, None] * Y)
-            w[:, :, nx] -= np.where(free[:, :, 0], self._mid, 0.0)  # exact if mid = 0
-            ok &= np.isfinite(w).all(axis=(1, 2))
-            good = grp[ok]
-            m = good.size
-            while self._count + m > self._law.shape[0]:
-                self._grow()
-            r = np.arange(self._count, self._count + m)
-            self._count += m
-            self._law[r, :, :n] = w[ok].transpose(0, 2, 1)
-            self._law[r, :, n:] = Gh[ok, :nu].transpose(0, 2, 1)
-            self._fixed[r] = sides[good] != 0
-            self._side[r] = sides[good]
-            ids[good] = r
+        ids[perm[ok]] = r
         for key, row in zip(keys, ids.tolist(), strict=True):
             self._index[key] = row
         return ids
