@@ -18,8 +18,12 @@ import numpy as np
 
 ACTIVE_SET_MAX_ITER = 8
 """Primal-dual active-set iterations tried from a guess before giving up."""
-MAX_REGIONS = 1024
-"""Active sets whose affine solution is cached per theta (then the cache starts afresh)."""
+MAX_REGIONS = 8192
+"""Active sets whose affine solution is cached per theta (then the cache starts afresh): at
+most 2 N nu (nx + 1) doubles each, 52 MiB for the default plant. Learned thetas with R -> 0
+meet new sets on most ticks; the per-step re-simulation of the batch's fallbacks of seed 4
+solved 105,117 sets with 1,024 cached, 64,278 with 8,192 (a set's law is a function of the set,
+so the cache changes no result)."""
 
 
 class BoxQP:
