@@ -16,7 +16,8 @@ L(p, P) = -p log_sigmoid(z) - (1 - p) log_sigmoid(-z); p = 1 means T (first) pre
 
 Training: ``adam_steps`` Adam steps inside one jitted ``lax.scan``, then scipy L-BFGS-B
 (``jac=True``) on a jitted value_and_grad from Adam's point. This module enables JAX float64
-(``jax_enable_x64``) and single-threaded XLA CPU kernels (`XLA_CPU_FLAG`) at import. Datasets
+(``jax_enable_x64``), single-threaded XLA CPU kernels (`XLA_CPU_FLAG`) and the persistent
+compilation cache (`compilation_cache_dir`) at import. Datasets
 are padded with zero rows and a mask to a capacity bucket (next power of two >= n, at least 64)
 so that changing n within a bucket reuses the compiled code (see `trace_counts`).
 
@@ -46,6 +47,29 @@ if XLA_CPU_FLAG not in os.environ.get("XLA_FLAGS", ""):
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+
+COMPILATION_CACHE_MIN_SECONDS = 0.1
+"""Compilations at least this long are kept in JAX's persistent compilation cache."""
+
+
+def compilation_cache_dir() -> str:
+    """JAX's persistent compilation cache: ``$JAX_COMPILATION_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/prefmpc/jax`` (``~/.cache/prefmpc/jax``).
+
+    Why: every process compiles the training functions anew (one per capacity bucket, 0.3-2 s
+    each, 5-9 s of a seed's 10-20 s; each experiment worker again); from the cache a process
+    loads the same executables instead. ``JAX_ENABLE_COMPILATION_CACHE=false`` turns it off.
+    """
+    explicit = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if explicit:
+        return explicit
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "prefmpc", "jax")
+
+
+jax.config.update("jax_compilation_cache_dir", compilation_cache_dir())
+if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", COMPILATION_CACHE_MIN_SECONDS)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
