@@ -15,8 +15,10 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   (`bench_learner.bench_iteration`), and the peers' time per label, mean over a 40-label run
   (`bench_learner.bench_peer_labels`), beside prefmpc's random sampling of the same run.
 * ``seed``: one whole seed: `prefmpc_learner.experiment_seed.run_seed` (both recipes, every
-  run, best C^0, test evaluation); and `run_direct(ALConfig(seed=s))` with the batched
-  simulator vs the per-step MPC (the baseline; skipped with ``--quick``).
+  run, best C^0, test evaluation) in a fresh process set up as an experiment worker, with JAX's
+  compilation cache warm vs empty (the baseline: the seed with its compilation), both in a new
+  temporary cache directory; and `run_direct(ALConfig(seed=s))` with the batched simulator vs
+  the per-step MPC (the baseline; skipped with ``--quick``).
 * ``seeds``: the default 20-seed experiment on 2 processes (`run_experiment`, spawn; 4 seeds
   with ``--quick``) vs the same seeds sequentially, estimated as the sum of the per-seed wall
   times the workers measured; and its peak memory.
@@ -205,23 +207,55 @@ def section_iteration(raw: dict[str, Any], quick: bool) -> list[Figure]:
     return out
 
 
+SEED_CALL = """
+import json, resource, time
+from prefmpc_learner.experiment_config import ExperimentConfig
+from prefmpc_learner.experiment_seed import run_seed
+t0 = time.perf_counter()
+doc = run_seed(ExperimentConfig(seeds=({seed},)), {seed})
+t = time.perf_counter() - t0
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({{"wall_s": t, "peak_mib": peak, "timing": doc["timing"]}}))
+"""
+
+
+def run_seed_process(seed: int, cache_dir: str) -> dict[str, Any]:
+    """`run_seed` timed in a fresh process set up as an experiment worker (one thread per pool,
+    `prefmpc_learner._procenv.THREAD_ENV`) with JAX's compilation cache in ``cache_dir``."""
+    import subprocess
+
+    from prefmpc_learner._procenv import THREAD_ENV
+
+    env = {**os.environ, **THREAD_ENV, "JAX_COMPILATION_CACHE_DIR": cache_dir}
+    out = subprocess.run(
+        [sys.executable, "-c", SEED_CALL.format(seed=seed)],
+        env=env, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
+    import tempfile
+
     from prefmpc_learner.direct import BatchSimulator, run_direct
-    from prefmpc_learner.experiment_config import ExperimentConfig
-    from prefmpc_learner.experiment_seed import run_seed
     from prefmpc_learner.problem import ALConfig
     from prefmpc_plant.model import oscillating_masses
 
     seed = 0
-    doc, t = timed(lambda: run_seed(ExperimentConfig(seeds=(seed,)), seed))
-    raw["run_seed"] = {"wall_s": t, "timing": doc["timing"]}
+    with tempfile.TemporaryDirectory(prefix="prefmpc-jax-") as cache:
+        cold = run_seed_process(seed, cache)  # compiles, and fills the empty cache
+        warm = run_seed_process(seed, cache)
+    raw["run_seed"] = {"cold": cold, "warm": warm}
     out = [
         Figure(
-            "one seed, run_seed (both recipes)",
-            t,
+            "one seed, run_seed (both recipes), compilation cache warm",
+            warm["wall_s"],
             "s",
+            cold["wall_s"],
+            "same, empty cache (with its compilation)",
             target=("<=", 8.0),
-            note="8 runs + best C^0 + test states and curves, batched simulator",
+            note="8 runs + best C^0 + test states and curves, batched simulator; "
+            "a fresh process each, set up as an experiment worker",
         )
     ]
     plant = oscillating_masses()
@@ -270,7 +304,8 @@ def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
             self_mib + 2 * worker_mib,
             "MiB",
             target=("<=", 2048.0),
-            note=f"this process {self_mib:.0f} MiB + 2 x the largest worker {worker_mib:.0f} MiB",
+            note=f"this process {self_mib:.0f} MiB + 2 x the largest worker {worker_mib:.0f} MiB "
+            "(the largest child process: with ``seed``, its processes count too)",
         ),
     ]
 
