@@ -8,6 +8,7 @@ from prefmpc_learner.surrogate import (
     Layout,
     PreferenceSurrogate,
     capacity,
+    compilation_cache_dir,
     features,
     objective,
     params_to_theta,
@@ -184,3 +185,11 @@ def test_no_recompilation_within_a_capacity_bucket():
     assert after["adam"] == before["adam"] + 1
     model.fit(fT[:120], fS[:120], y[:120], key=0)
     assert trace_counts() == after
+
+
+def test_compilation_cache_dir_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "explicit"))
+    assert compilation_cache_dir() == str(tmp_path / "explicit")
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert compilation_cache_dir() == str(tmp_path / "prefmpc" / "jax")
