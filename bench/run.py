@@ -19,8 +19,8 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   compilation cache warm vs empty (the baseline: the seed with its compilation), both in a new
   temporary cache directory; and `run_direct(ALConfig(seed=s))` with the batched simulator vs
   the per-step MPC (the baseline; skipped with ``--quick``).
-* ``seeds``: the default 20-seed experiment on 2 processes (`run_experiment`, spawn; 4 seeds
-  with ``--quick``) vs the same seeds sequentially, estimated as the sum of the per-seed wall
+* ``seeds``: the default 20-seed experiment on 2 processes (`run_experiment`, spawn, in a fresh
+  process of its own; 4 seeds with ``--quick``) vs the same seeds sequentially, estimated as the sum of the per-seed wall
   times the workers measured; and its peak memory.
 * ``graph``: closed-loop lockstep ticks/s through the ROS 2 graph, in one process (default and
   events executor) and one process per node, beside a bare rclpy ping-pong and the direct
@@ -277,22 +277,37 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
     return out
 
 
+SEEDS_CALL = """
+import json, resource, time
+from prefmpc_learner.experiment import run_experiment
+from prefmpc_learner.experiment_config import ExperimentConfig
+t0 = time.perf_counter()
+doc = run_experiment(ExperimentConfig(seeds=tuple(range({n}))), jobs={jobs}, progress=False)
+t = time.perf_counter() - t0
+per_seed = [v["total"] for v in doc["timing"]["per_seed_s"].values()]
+own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+workers = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+print(json.dumps({{"wall_s": t, "per_seed_s": per_seed, "self_mib": own, "worker_mib": workers}}))
+"""
+
+
 def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
-    import resource
+    """The experiment in a fresh process of its own, so that its peak memory is its own: that
+    process's peak plus ``jobs`` x its largest worker's (an upper bound of the sum)."""
+    import subprocess
 
-    from prefmpc_learner.experiment import run_experiment
-    from prefmpc_learner.experiment_config import ExperimentConfig
-
-    seeds = tuple(range(4 if quick else 20))
-    doc, t = timed(lambda: run_experiment(ExperimentConfig(seeds=seeds), jobs=2, progress=False))
-    per_seed = [v["total"] for v in doc["timing"]["per_seed_s"].values()]
-    worker_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    self_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    raw["seeds"] = {"wall_s": t, "per_seed_s": per_seed, "jobs": 2, "worker_peak_mib": worker_mib}
+    n, jobs = (4 if quick else 20), 2
+    out = subprocess.run(
+        [sys.executable, "-c", SEEDS_CALL.format(n=n, jobs=jobs)],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    per_seed = r["per_seed_s"]
+    raw["seeds"] = {**r, "jobs": jobs}
     return [
         Figure(
-            f"{len(seeds)} seeds (both recipes), 2 processes",
-            t,
+            f"{n} seeds (both recipes), {jobs} processes",
+            r["wall_s"],
             "s",
             sum(per_seed),
             "sequential est. (sum of per-seed times)",
@@ -301,11 +316,11 @@ def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
         ),
         Figure(
             "peak memory, experiment",
-            self_mib + 2 * worker_mib,
+            r["self_mib"] + jobs * r["worker_mib"],
             "MiB",
             target=("<=", 2048.0),
-            note=f"this process {self_mib:.0f} MiB + 2 x the largest worker {worker_mib:.0f} MiB "
-            "(the largest child process: with ``seed``, its processes count too)",
+            note=f"its process {r['self_mib']:.0f} MiB + {jobs} x its largest worker "
+            f"{r['worker_mib']:.0f} MiB",
         ),
     ]
 
