@@ -20,8 +20,8 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   temporary cache directory; and `run_direct(ALConfig(seed=s))` with the batched simulator vs
   the per-step MPC (the baseline; skipped with ``--quick``).
 * ``seeds``: the default 20-seed experiment on 2 processes (`run_experiment`, spawn, in a fresh
-  process of its own; 4 seeds with ``--quick``) vs the same seeds sequentially, estimated as the sum of the per-seed wall
-  times the workers measured; and its peak memory.
+  process of its own; 4 seeds with ``--quick``) vs the same seeds sequentially, estimated as
+  the sum of the per-seed wall times the workers measured; and its peak memory.
 * ``graph``: closed-loop lockstep ticks/s through the ROS 2 graph, in one process (default and
   events executor) and one process per node, beside a bare rclpy ping-pong and the direct
   simulation (`bench_graph.run`, each figure in a fresh process, in a private ROS domain).
