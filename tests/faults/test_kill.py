@@ -176,7 +176,13 @@ def test_supervised_nodes_killed_at_random_moments_the_run_goes_on(tmp_path):
         assert reader.message_count == len(merged.messages)
     report = tmp_path / "report"
     assert main(["report", str(out / "bag"), "--no-figures", "--out", str(report)]) == 0
-    assert json.loads((report / "report.json").read_text())["counts"]["labels"] == len(got)
+    summary = json.loads((report / "report.json").read_text())
+    assert summary["history"][-1]["n_labels"] == len(got)
+    # Compare calls answered while the recorder was down are not in the bag (service events
+    # are not replayed); the report then says how many, and the labels are in labels.jsonl
+    lost = len(got) - summary["counts"]["labels"]
+    assert lost >= 0
+    assert (lost > 0) == any("no answered Compare call" in m for m in summary["missing"])
     for node in set(killed):
         TALLY[f"SIGKILL {node} (supervised)"].update(
             {"injected": killed.count(node), "runs completed": 1, "labels lost": 0,

@@ -56,6 +56,12 @@ def summarize(tables: Tables) -> dict[str, Any]:
         for h in history
         if math.isnan(h["loss"])
     ]
+    labelled = int(queries.label.notna().sum()) if len(queries) else 0
+    if history and history[-1]["n_labels"] > labelled:  # e.g. the recorder was down meanwhile
+        missing.append(
+            f"{history[-1]['n_labels'] - labelled} of the learner's {history[-1]['n_labels']} "
+            "labels have no answered Compare call in the bag"
+        )
     strategies = tables.statuses.strategy.unique().tolist() or [
         s for s in tables.thetas.strategy.unique() if s != "c0" and ":" not in s
     ]
@@ -68,7 +74,7 @@ def summarize(tables: Tables) -> dict[str, Any]:
             "episodes": len(done),
             "reruns": int(done.mixed.sum()) if len(done) else 0,
             "ticks": int(tables.ticks.control_time.notna().sum()),
-            "labels": int(queries.label.notna().sum()) if len(queries) else 0,
+            "labels": labelled,
             "queries": len(queries),
         },
         "theta_versions": int(tables.thetas.version.max()) if len(tables.thetas) else 0,

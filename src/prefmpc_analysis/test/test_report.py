@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -34,6 +35,17 @@ def test_history_equals_summary_json(report, summary):
     assert len(recorded) >= len(losses) - 1
     assert all(mine == theirs for mine, theirs in recorded)
     assert len(report["missing"]) == len(losses) - len(recorded)
+
+
+def test_labels_missing_from_the_bag_are_named(run_dir, summary):
+    """Compare calls answered while nothing recorded (a recorder restarting) leave the learner's
+    label count above the bag's: the report says how many."""
+    tables = load(run_dir / "bag")
+    cut = summarize(dataclasses.replace(tables, queries=tables.queries.iloc[:-2]))
+    assert cut["counts"]["labels"] == summary["counts"]["labels"] - 2
+    n = summary["history"][-1]["n_labels"]
+    expected = f"2 of the learner's {n} labels have no answered Compare call in the bag"
+    assert expected in cut["missing"]
 
 
 def test_metrics_and_counts_equal_summary_json(report, summary):
