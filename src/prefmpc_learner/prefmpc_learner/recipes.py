@@ -172,9 +172,11 @@ def fit_prefmpc(
     rewards calibrated probabilities, which a shrunken, nearly uninformative direction gives,
     while the MPC uses only the direction of the fit. The MPC gets `stabilizing_theta` with the
     floor ``floor_labels / n`` (at least `FLOOR_MIN`): a scale-free lower bound on Q and R that
-    fades as labels accumulate. With ``posterior`` a bootstrap ensemble (``config.ensemble``
-    multinomial reweightings from ``rng``) of certified fits at rho is the posterior (BALD);
-    otherwise ``rng`` is not used.
+    fades as labels accumulate. With ``posterior`` or ``config.bagging`` a bootstrap ensemble
+    (``config.ensemble`` multinomial reweightings from ``rng``) of certified fits at rho is made:
+    the posterior (BALD), and with bagging the MPC's (Q, R, P), the mean of the members'
+    `normalized` matrices, so a direction the labels leave unidentified stays penalized.
+    Otherwise ``rng`` is not used. The acquisition's ``weights`` are the fit on every label.
     """
     nu = B.shape[1]
     n = y.shape[0]
