@@ -34,7 +34,7 @@ import numpy.typing as npt
 from prefmpc_learner import surrogate  # noqa: F401  (float64 and single-threaded XLA first)
 from prefmpc_learner.surrogate import capacity
 
-__all__ = ["DiagonalFit", "diagonal_columns", "fit_many"]
+__all__ = ["DiagonalFit", "diagonal_columns", "diagonal_columns_of_width", "fit_many"]
 
 ITERATIONS = 100
 """Most projected Newton steps per problem: ~10-20 typically, up to ~60 for separable labels at
@@ -72,6 +72,11 @@ def diagonal_columns(nx: int, nu: int) -> np.ndarray:
     r = [nx * nx + i * nu + i for i in range(nu)]
     p = [nx * nx + nu * nu + i * nx + i for i in range(nx)]
     return np.array(q + r + p)
+
+
+def diagonal_columns_of_width(n_features: int, nu: int) -> np.ndarray:
+    """`diagonal_columns` of features of width n_features = 2 nx^2 + nu^2."""
+    return diagonal_columns(round(np.sqrt((n_features - nu * nu) / 2)), nu)
 
 
 def _objective(d, G, y, s, rho):

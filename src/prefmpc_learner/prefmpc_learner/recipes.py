@@ -27,7 +27,7 @@ from scipy.special import expit
 
 from prefmpc_learner import convex_fit, diagonal_fit
 from prefmpc_learner.convex_fit import log_likelihood
-from prefmpc_learner.diagonal_fit import diagonal_columns
+from prefmpc_learner.diagonal_fit import diagonal_columns_of_width
 from prefmpc_learner.problem import ALConfig
 from prefmpc_mpc.stability import normalized, stabilizing_theta
 from prefmpc_mpc.theta import Theta
@@ -117,8 +117,7 @@ def scaled_rho(config: ALConfig, fT: np.ndarray, fS: np.ndarray, nu: int) -> flo
     Rescaling the states' or inputs' units by a scales the features by a^2 and the minimiser by
     1/a^2; this rho scales with it, so the fitted theta does not depend on the units.
     """
-    nx = round(np.sqrt((fT.shape[1] - nu * nu) / 2))
-    cols = diagonal_columns(nx, nu)
+    cols = diagonal_columns_of_width(fT.shape[1], nu)
     m2 = float(np.mean((fS[:, cols] - fT[:, cols]) ** 2))
     scale = m2 if config.penalty == "ridge" else np.sqrt(m2)
     return config.rho_scale * max(scale, np.finfo(float).tiny)
@@ -232,8 +231,7 @@ def expected_pool_entropy(
     fit: for each candidate c, E over y_c ~ expit(z_c) of the candidates' total label entropy
     after adding (c, y_c), the refit taken as one Newton step from the current certified fit on
     its free coordinates (those at the bound d_i = 0 stay there), clipped to d >= 0."""
-    nx = round(np.sqrt((fT.shape[1] - nu * nu) / 2))
-    cols = diagonal_columns(nx, nu)
+    cols = diagonal_columns_of_width(fT.shape[1], nu)
     d = weights[cols]
     free = d > 0.0
     Gl = (fS - fT)[:, cols][:, free]
