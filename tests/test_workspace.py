@@ -101,3 +101,18 @@ def test_make_test_says_first_what_to_install_for_the_browser_test(tmp_path):
     makefile = (ROOT / "Makefile").read_text()
     recipe = makefile.split("\ntest:\n", 1)[1].splitlines()
     assert recipe[0].strip() == "@python3 tools/check_browser.py"  # before the 2-minute setup
+
+
+def test_make_test_installs_the_browser_where_apt_get_needs_no_password():
+    import runpy
+
+    commands = runpy.run_path(str(ROOT / "tools" / "check_browser.py"))["install_commands"]
+    everything = {"apt-get": "/usr/bin/apt-get", "sudo": "/usr/bin/sudo"}.get
+    as_root = commands(0, everything)
+    assert as_root == [
+        ["apt-get", "update", "-qq"],
+        ["apt-get", "install", "-y", "-qq", "chromium", "chromium-driver"],
+    ]
+    assert [c[:2] for c in commands(1000, everything)] == [["sudo", "-n"]] * 2  # never prompts
+    assert commands(1000, {"apt-get": "/usr/bin/apt-get"}.get) is None  # no sudo: the message
+    assert commands(0, {}.get) is None  # not Debian: the message

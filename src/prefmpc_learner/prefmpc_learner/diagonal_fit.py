@@ -10,10 +10,13 @@ is strongly convex (modulus 2 rho): its minimiser is unique, so the fit is a fun
 labels alone. Why ridge and not the paper's trace penalty rho (tr Q + tr R + tr P): on a
 diagonal that is an l1 norm, which zeroes entries; measured on this plant it zeroed every
 position weight on some seeds, leaving an MPC that penalizes only velocities and never settles
-(see the README). Solved by projected Newton (Bertsekas 1982) in JAX, vmapped over problems
-that share the rows and differ in weights s and rho (cross-validation folds x rho grid,
-bootstrap ensembles), with a fixed number of iterations and rows padded to power-of-two
-capacities (compiled once per shape).
+(see the README). Solved by projected Newton (Bertsekas 1982) in NumPy, vectorized over
+problems that share the rows and differ in weights s and rho (cross-validation folds x rho grid,
+the fit on every label together with its bootstrap ensemble); each step works on the problems
+still running. Why NumPy and not JAX: with 7 unknowns and at most a few hundred rows, a jitted
+vmapped loop spent its time in XLA's per-operation overhead and in compiling (or loading) one
+program per row capacity; measured on the 384 fits of three experiment seeds, 15 ms a call in
+JAX against 6 ms here (README, "Speed").
 
 Certificate: strong convexity gives F(d') >= F(d) + g.(d' - d) + rho ||d' - d||^2 for every
 feasible d', so F(d) - F* <= sum_i max over t >= -d_i of -(g_i t + rho t^2), which is
@@ -23,16 +26,11 @@ a rigorous bound from the gradient alone.
 
 from __future__ import annotations
 
-from functools import partial
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import numpy.typing as npt
-
-from prefmpc_learner import surrogate  # noqa: F401  (float64 and single-threaded XLA first)
-from prefmpc_learner.surrogate import capacity
+from scipy.special import expit
 
 __all__ = ["DiagonalFit", "diagonal_columns", "diagonal_columns_of_width", "fit_many"]
 
@@ -44,7 +42,7 @@ STOP_DISTANCE = 1e-9
 convexity, is below this relative to max(1, max d): the same labels then give the same theta to
 1e-8 whatever the number of steps, while staying above the rounding floor of the gradient
 (measured: ~1e-10 for rho = 10 on 300 labels)."""
-STEPS = jnp.asarray(0.5 ** np.arange(30))
+STEPS = 0.5 ** np.arange(30)
 """Step sizes tried by the line search, largest first."""
 CERTIFIED_REL_GAP = 1e-6
 
@@ -79,70 +77,78 @@ def diagonal_columns_of_width(n_features: int, nu: int) -> np.ndarray:
     return diagonal_columns(round(np.sqrt((n_features - nu * nu) / 2)), nu)
 
 
-def _objective(d, G, y, s, rho):
-    z = G @ d
-    return jnp.sum(s * (jax.nn.softplus(z) - y * z)) + rho * (d @ d)
+def _objective(z: np.ndarray, d: np.ndarray, y: np.ndarray, s: np.ndarray, rho: np.ndarray):
+    """F at points d (..., m) with margins z = G d (..., n), normalized weights s and rho (...)."""
+    return np.sum(s * (np.logaddexp(z, 0.0) - y * z), axis=-1) + rho * np.sum(d * d, axis=-1)
 
 
-def _gap(d, g, rho):
-    """The strong-convexity bound on F(d) - F* (see the module docstring)."""
-    t = -g / (2.0 * rho)
-    inside = t >= -d
-    return jnp.sum(jnp.where(inside, g * g / (4.0 * rho), g * d - rho * d * d))
+def _gap(d: np.ndarray, g: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """The strong-convexity bound on F(d) - F* of each row (see the module docstring)."""
+    r = rho[:, None]
+    inside = -g / (2.0 * r) >= -d
+    return np.sum(np.where(inside, g * g / (4.0 * r), g * d - r * d * d), axis=-1)
 
 
-@partial(jax.jit, static_argnames=("iterations",))
-def _fit_batch(
-    G: jax.Array, y: jax.Array, S: jax.Array, rho: jax.Array, *, iterations: int
-) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+def _solve(
+    G: np.ndarray, y: np.ndarray, S: np.ndarray, rho: np.ndarray, iterations: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Projected Newton for every (weights, rho) row; returns d, F, gap, steps per problem.
 
     A problem stops once its certified distance to the minimiser is below `STOP_DISTANCE` or a
-    step changes nothing; under vmap the batch runs until its slowest member stops, and a stopped
-    member's iterate stays as it is.
+    step changes nothing; each step works on the problems still running only. A row's result
+    can differ in its last bits with the rows beside it (BLAS takes other kernels for other
+    batch sizes), never by more than rounding.
     """
-
-    def one(s, r):
-        s = s / jnp.sum(s)
-        m = G.shape[1]
-
-        def gradient(d):
-            return G.T @ (s * (jax.nn.sigmoid(G @ d) - y)) + 2.0 * r * d
-
-        def step(carry):
-            d, i, _ = carry
-            p = jax.nn.sigmoid(G @ d)
-            g = G.T @ (s * (p - y)) + 2.0 * r * d
-            f0 = _objective(d, G, y, s, r)
-            scale = STOP_DISTANCE * jnp.maximum(1.0, jnp.max(d))
-            converged = _gap(d, g, r) <= r * scale * scale
-            active = (d <= 1e-14) & (g > 0.0)
-            H = (G.T * (s * p * (1.0 - p))) @ G + 2.0 * r * jnp.eye(m)
-            free = ~active
-            Hf = jnp.where(free[:, None] & free[None, :], H, jnp.eye(m))
-            # active coordinates go to their bound exactly (a leftover 1e-14 would keep the
-            # certificate's g_i d_i term, and the stop, from reaching rounding level)
-            dx = jnp.where(free, -jnp.linalg.solve(Hf, jnp.where(free, g, 0.0)), -d)
-            # Armijo backtracking on the projection arc, every step size at once; candidates:
-            # the Newton direction and (where its reduced Hessian misleads near a bound) the
-            # gradient direction scaled by the Hessian's norm
-            lipschitz = jnp.linalg.norm(H, ord=2)
-            dirs = jnp.stack([dx, -g / lipschitz])
-            trials = jnp.maximum(
-                d[None, None, :] + STEPS[None, :, None] * dirs[:, None, :], 0.0
-            ).reshape(-1, m)
-            f1 = jax.vmap(lambda t: _objective(t, G, y, s, r))(trials)
-            ok = f1 <= f0 + 1e-4 * ((trials - d[None, :]) @ g)
-            pick = jnp.where(ok.any(), jnp.argmax(ok), jnp.argmin(f1))
-            new = jnp.where((f1[pick] <= f0) & ~converged, trials[pick], d)
-            return new, i + 1, converged | jnp.all(new == d)
-
-        d, steps, _ = jax.lax.while_loop(
-            lambda c: (c[1] < iterations) & ~c[2], step, (jnp.ones(m), 0, False)
-        )
-        return d, _objective(d, G, y, s, r), _gap(d, gradient(d), r), steps
-
-    return jax.vmap(one)(S, rho)
+    K, m = S.shape[0], G.shape[1]
+    s = S / S.sum(axis=1, keepdims=True)
+    D = np.ones((K, m))
+    steps = np.zeros(K, dtype=int)
+    running = np.ones(K, dtype=bool)
+    eye = np.eye(m)
+    for _ in range(iterations):
+        idx = np.flatnonzero(running)
+        if idx.size == 0:
+            break
+        d, sk, r = D[idx], s[idx], rho[idx]
+        z = d @ G.T
+        p = expit(z)
+        g = (sk * (p - y)) @ G + 2.0 * r[:, None] * d
+        f0 = _objective(z, d, y, sk, r)
+        scale = STOP_DISTANCE * np.maximum(1.0, d.max(axis=1))
+        converged = _gap(d, g, r) <= r * scale * scale
+        free = ~((d <= 1e-14) & (g > 0.0))
+        H = (G.T[None] * (sk * p * (1.0 - p))[:, None, :]) @ G + 2.0 * r[:, None, None] * eye
+        Hf = np.where(free[:, :, None] & free[:, None, :], H, eye)
+        newton = -np.linalg.solve(Hf, np.where(free, g, 0.0)[:, :, None])[:, :, 0]
+        # active coordinates go to their bound exactly (a leftover 1e-14 would keep the
+        # certificate's g_i d_i term, and the stop, from reaching rounding level)
+        dx = np.where(free, newton, -d)
+        # Armijo backtracking on the projection arc. The full Newton step first: where it
+        # passes it is the pick. Elsewhere every step size at once, of the Newton direction
+        # and (where its reduced Hessian misleads near a bound) of the gradient direction
+        # scaled by the Hessian's norm; the first that passes, else the lowest.
+        new = np.maximum(d + dx, 0.0)
+        f1 = _objective(new @ G.T, new, y, sk, r)
+        ok = f1 <= f0 + 1e-4 * np.sum((new - d) * g, axis=1)
+        rest = np.flatnonzero(~ok)
+        if rest.size:
+            dirs = np.stack([dx[rest], -g[rest] / np.linalg.eigvalsh(H[rest])[:, -1:]], axis=1)
+            trials = d[rest, None, None, :] + STEPS[None, None, :, None] * dirs[:, :, None, :]
+            trials = np.maximum(trials, 0.0).reshape(rest.size, -1, m)
+            ft = _objective(trials @ G.T, trials, y, sk[rest, None, :], r[rest, None])
+            passes = ft <= f0[rest, None] + 1e-4 * np.einsum(
+                "ktm,km->kt", trials - d[rest, None, :], g[rest]
+            )
+            pick = np.where(passes.any(axis=1), passes.argmax(axis=1), ft.argmin(axis=1))
+            new[rest] = trials[np.arange(rest.size), pick]
+            f1[rest] = ft[np.arange(rest.size), pick]
+        new = np.where(((f1 <= f0) & ~converged)[:, None], new, d)
+        D[idx] = new
+        steps[idx] += 1
+        running[idx] = ~(converged | np.all(new == d, axis=1))
+    z = D @ G.T
+    g = (s * (expit(z) - y)) @ G + 2.0 * rho[:, None] * D
+    return D, _objective(z, D, y, s, rho), _gap(D, g, rho), steps
 
 
 def fit_many(
@@ -174,15 +180,8 @@ def fit_many(
     rhos = np.broadcast_to(np.asarray(rho, dtype=float), (K,)).copy()
     if not np.all(rhos > 0.0) or S.shape[1] != n or np.any(S < 0.0):
         raise ValueError("need rho > 0 and (K, n) non-negative weights")
-    cap = capacity(n)
-    G = np.zeros((cap, cols.size))
-    G[:n] = G_full[:, cols]
-    yp = np.zeros(cap)
-    yp[:n] = np.asarray(labels, dtype=float)
-    Sp = np.zeros((K, cap))
-    Sp[:, :n] = S
-    arrays = (jnp.asarray(a) for a in (G, yp, Sp, rhos))
-    d, loss, gap, steps = (np.asarray(a) for a in _fit_batch(*arrays, iterations=int(iterations)))
+    G = np.ascontiguousarray(G_full[:, cols])
+    d, loss, gap, steps = _solve(G, np.asarray(labels, dtype=float), S, rhos, int(iterations))
     out = []
     for k in range(K):
         dq, dr, dp = np.split(d[k], [nx, nx + nu])

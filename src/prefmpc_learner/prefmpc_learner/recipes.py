@@ -179,23 +179,23 @@ def fit_prefmpc(
     """
     nu = B.shape[1]
     n = y.shape[0]
-    if config.rho_rule == "cv":
-        rho, final, fits, report = _rho_by_cv(config, fT, fS, y, nu)
-    else:
-        rho = scaled_rho(config, fT, fS, nu)
-        fits = _fit_many(config, fT, fS, y, np.ones((1, n)), rho, nu)
-        final, report = fits[0], {}
-    ensemble = None
-    Q, R, P = final.Q, final.R, final.P
+    counts = np.zeros((0, n))
     if posterior or config.bagging:
         counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
-        boot = _fit_many(config, fT, fS, y, counts, rho, nu)
-        ensemble = np.stack([b.w for b in boot]) if posterior else None
+    if config.rho_rule == "cv":
+        rho, final, fits, report = _rho_by_cv(config, fT, fS, y, nu)
+        boot = _fit_many(config, fT, fS, y, counts, rho, nu) if counts.size else []
         fits = [*fits, *boot]
-        if config.bagging:  # a member that learned nothing counts as zeros: no opinion
-            zeros = (np.zeros_like(final.Q), np.zeros_like(final.R), np.zeros_like(final.P))
-            members = [normalized(b.Q, b.R, b.P) or zeros for b in boot]
-            Q, R, P = (sum(m[i] for m in members) / len(members) for i in range(3))
+    else:  # the fit on every label and its bootstrap ensemble in one call
+        rho = scaled_rho(config, fT, fS, nu)
+        fits = _fit_many(config, fT, fS, y, np.vstack([np.ones((1, n)), counts]), rho, nu)
+        final, boot, report = fits[0], fits[1:], {}
+    ensemble = np.stack([b.w for b in boot]) if posterior else None
+    Q, R, P = final.Q, final.R, final.P
+    if config.bagging:  # a member that learned nothing counts as zeros: no opinion
+        zeros = (np.zeros_like(final.Q), np.zeros_like(final.R), np.zeros_like(final.P))
+        members = [normalized(b.Q, b.R, b.P) or zeros for b in boot]
+        Q, R, P = (sum(m[i] for m in members) / len(members) for i in range(3))
     floor = max(FLOOR_MIN, config.floor_labels / n)
     theta = stabilizing_theta(A, B, Q, R, P, floor=floor,
                               terminal=config.terminal)  # fmt: skip

@@ -63,7 +63,8 @@ def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
     assert bagged.ensemble is None
     single = fit_prefmpc(ALConfig(bagging=False), fT, fS, y, plant.A, plant.B,
                          rng=np.random.default_rng(3))  # fmt: skip
-    np.testing.assert_array_equal(bagged.weights, single.weights)  # the acquisition's fit
+    # the acquisition's fit, to rounding (a batch of 5 fits is not a batch of 1 for BLAS)
+    np.testing.assert_allclose(bagged.weights, single.weights, rtol=1e-13, atol=1e-15)
 
 
 def _entropy(Z):
