@@ -111,9 +111,9 @@ def bench_training() -> dict[str, float]:
 
 def bench_certified_fit() -> dict[str, float]:
     """prefmpc's fitting work of one iteration at 40 and 300 labels: the fit at the scaled rho
-    and the 16 bootstrap fits of the posterior (uncertain QS, BALD) in one vmapped
-    `diagonal_fit.fit_many` call, against the same 17 problems solved one by one by CVXPY +
-    Clarabel (the baseline)."""
+    and its 16 bootstrap fits (the bagged theta, the posterior) in one `diagonal_fit.fit_many`
+    call, as `recipes.fit_prefmpc` makes it, against the same 17 problems solved one by one by
+    CVXPY + Clarabel (the baseline)."""
     import cvxpy as cp
 
     from prefmpc_learner.diagonal_fit import diagonal_columns, fit_many
@@ -127,9 +127,9 @@ def bench_certified_fit() -> dict[str, float]:
         rho = scaled_rho(config, fT, fS, nu=2)
         boot = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
         W = np.vstack([np.ones((1, n)), boot])
-        fit_many(fT, fS, y, W, rho, nu=2)  # compile
+        fit_many(fT, fS, y, W, rho, nu=2)  # warm-up
         fits = []
-        out[f"certified_{n}_jax"] = median_time(
+        out[f"certified_{n}_numpy"] = median_time(
             lambda: fits.append(fit_many(fT, fS, y, W, rho, nu=2))  # noqa: B023
         )
         out[f"certified_{n}_worst_rel_gap"] = max(f.rel_gap for f in fits[-1])

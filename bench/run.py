@@ -19,9 +19,10 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   compilation cache warm vs empty (the baseline: the seed with its compilation), both in a new
   temporary cache directory; and `run_direct(ALConfig(seed=s))` with the batched simulator vs
   the per-step MPC (the baseline; skipped with ``--quick``).
-* ``seeds``: the default 20-seed experiment on 2 processes (`run_experiment`, spawn, in a fresh
-  process of its own; 4 seeds with ``--quick``) vs the same seeds sequentially, estimated as
-  the sum of the per-seed wall times the workers measured; and its peak memory.
+* ``seeds``: the default experiment on 10 and on 20 seeds, 2 processes (`run_experiment`,
+  spawn, each in a fresh process of its own; 2 and 4 seeds with ``--quick``) vs the same seeds
+  sequentially, estimated as the sum of the per-seed wall times the workers measured; and the
+  peak memory of the larger one.
 * ``graph``: closed-loop lockstep ticks/s through the ROS 2 graph, in one process (default and
   events executor) and one process per node, beside a bare rclpy ping-pong and the direct
   simulation (`bench_graph.run`, each figure in a fresh process, in a private ROS domain).
@@ -157,7 +158,7 @@ def section_train(raw: dict[str, Any], quick: bool) -> list[Figure]:
     certified = [
         Figure(
             f"prefmpc fits of one iteration (the fit + 16 bootstrap), {n} labels",
-            c[f"certified_{n}_jax"],
+            c[f"certified_{n}_numpy"],
             "s",
             c[f"certified_{n}_clarabel"],
             "the same 17 by CVXPY + Clarabel",
@@ -292,37 +293,42 @@ print(json.dumps({{"wall_s": t, "per_seed_s": per_seed, "self_mib": own, "worker
 
 
 def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
-    """The experiment in a fresh process of its own, so that its peak memory is its own: that
-    process's peak plus ``jobs`` x its largest worker's (an upper bound of the sum)."""
+    """The experiment on 10 seeds (issue #12's target) and on 20 (the default headline, #10's),
+    each in a fresh process of its own, so that its peak memory is its own: that process's peak
+    plus ``jobs`` x its largest worker's (an upper bound of the sum)."""
     import subprocess
 
-    n, jobs = (4 if quick else 20), 2
-    out = subprocess.run(
-        [sys.executable, "-c", SEEDS_CALL.format(n=n, jobs=jobs)],
-        capture_output=True, text=True, check=True,
-    )  # fmt: skip
-    r = json.loads(out.stdout.strip().splitlines()[-1])
-    per_seed = r["per_seed_s"]
-    raw["seeds"] = {**r, "jobs": jobs}
-    return [
+    jobs, out = 2, []
+    for n, target in ((2, None), (4, None)) if quick else ((10, 60.0), (20, 240.0)):
+        done = subprocess.run(
+            [sys.executable, "-c", SEEDS_CALL.format(n=n, jobs=jobs)],
+            capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        r = json.loads(done.stdout.strip().splitlines()[-1])
+        per_seed = r["per_seed_s"]
+        raw[f"seeds_{n}"] = {**r, "jobs": jobs}
+        out.append(
+            Figure(
+                f"{n} seeds (both recipes), {jobs} processes",
+                r["wall_s"],
+                "s",
+                sum(per_seed),
+                "sequential est. (sum of per-seed times)",
+                target=("<=", target) if target else None,
+                note=f"mean per-seed time in the workers {sum(per_seed) / len(per_seed):.2f} s",
+            )
+        )
+    out.append(
         Figure(
-            f"{n} seeds (both recipes), {jobs} processes",
-            r["wall_s"],
-            "s",
-            sum(per_seed),
-            "sequential est. (sum of per-seed times)",
-            target=("<=", 240.0) if not quick else None,
-            note=f"mean per-seed time in the workers {sum(per_seed) / len(per_seed):.2f} s",
-        ),
-        Figure(
-            "peak memory, experiment",
+            f"peak memory, experiment ({n} seeds)",
             r["self_mib"] + jobs * r["worker_mib"],
             "MiB",
             target=("<=", 2048.0),
             note=f"its process {r['self_mib']:.0f} MiB + {jobs} x its largest worker "
             f"{r['worker_mib']:.0f} MiB",
-        ),
-    ]
+        )
+    )
+    return out
 
 
 def section_graph(raw: dict[str, Any], quick: bool) -> list[Figure]:
