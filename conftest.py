@@ -7,9 +7,10 @@ domain that no other process on the machine holds (see prefmpc_bringup.isolation
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
-from pathlib import Path
 
 import pytest
 
@@ -17,7 +18,9 @@ from prefmpc_bringup.isolation import isolate
 
 ROS_DOMAIN_ID = isolate()
 os.environ["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
-os.environ.setdefault("ROS_LOG_DIR", str(Path(tempfile.mkdtemp(prefix="prefmpc-ros-log-"))))
+if "ROS_LOG_DIR" not in os.environ:  # rcl's logs of this test run, removed when it ends
+    os.environ["ROS_LOG_DIR"] = tempfile.mkdtemp(prefix="prefmpc-ros-log-")
+    atexit.register(shutil.rmtree, os.environ["ROS_LOG_DIR"], ignore_errors=True)
 
 
 @pytest.fixture

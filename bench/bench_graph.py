@@ -53,10 +53,10 @@ def graph_ticks(
     def on_status(msg) -> None:
         marks.setdefault(msg.message, (time.perf_counter(), time.process_time()))
 
-    out = Path(tempfile.mkdtemp(prefix="prefmpc-bench-graph-"))
-    settings = RunSettings(out=out, overrides={"learner": {**SIZES, "n_pool": n_pool}})
-    settings.executor = executor
-    summary = (run_in_processes if processes else run_in_process)(settings, on_status)
+    with tempfile.TemporaryDirectory(prefix="prefmpc-bench-graph-") as out:
+        settings = RunSettings(out=Path(out), overrides={"learner": {**SIZES, "n_pool": n_pool}})
+        settings.executor = executor
+        summary = (run_in_processes if processes else run_in_process)(settings, on_status)
     (wall0, cpu0), (wall1, cpu1) = marks["building C^0 trajectories"], marks["waiting for labels"]
     episodes = SIZES["n_initial"] + n_pool  # D^0 and pool pairs: two trajectories each
     ticks = 2 * episodes * summary["config"]["n_steps"]
