@@ -56,7 +56,12 @@ def main() -> None:
     if commands is not None:
         print(f"make test: installing {' and '.join(PACKAGES)} for the browser test", flush=True)
         env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-        if all(subprocess.run(c, env=env).returncode == 0 for c in commands):
+        for command in commands:  # apt's progress only where a step fails
+            done = subprocess.run(command, env=env, capture_output=True, text=True)
+            if done.returncode:
+                sys.stderr.write(done.stdout + done.stderr)
+                break
+        else:
             problem = missing()
     if problem:
         sys.exit(problem)
