@@ -77,7 +77,9 @@ def diagonal_columns_of_width(n_features: int, nu: int) -> np.ndarray:
     return diagonal_columns(round(np.sqrt((n_features - nu * nu) / 2)), nu)
 
 
-def _objective(z: np.ndarray, d: np.ndarray, y: np.ndarray, s: np.ndarray, rho: np.ndarray):
+def _objective(
+    z: np.ndarray, d: np.ndarray, y: np.ndarray, s: np.ndarray, rho: np.ndarray
+) -> np.ndarray:
     """F at points d (..., m) with margins z = G d (..., n), normalized weights s and rho (...)."""
     return np.sum(s * (np.logaddexp(z, 0.0) - y * z), axis=-1) + rho * np.sum(d * d, axis=-1)
 

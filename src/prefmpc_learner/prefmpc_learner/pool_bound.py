@@ -1,0 +1,169 @@
+"""How much better than random sampling could any pool score be? A greedy oracle bound.
+
+Pool AL adds ``iterations`` pairs from the pool to D^0 by a label-only score. This adds them by
+what no learner has: at each step, the pool pair that gives the prefmpc recipe's MPC with the
+lowest mean settling time on ``n_select`` states drawn apart from the evaluation and test
+states. ``labels="known"`` scores a pair with its oracle label (a chooser that knows the answer
+before it asks); ``labels="worst"`` with the worse of its two possible labels (one that knows
+the performance of every outcome but not the answer, as a pool score does not). The final MPC
+is scored on the experiment's test states of the same seed, so ``experiment_compare`` pairs it
+with an experiment's runs. Greedy choice is not optimal, so this bounds what a pool score can
+reach in practice, not in theory.
+
+``python -m prefmpc_learner.pool_bound --seeds 0-19 --jobs 2 --out DIR [--labels worst]
+[--candidates N]`` writes ``DIR/results.json`` with the run ``prefmpc/pool-oracle``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, replace
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from prefmpc_learner import _procenv
+from prefmpc_learner.experiment_config import parse_seeds
+from prefmpc_learner.metrics import settling_time
+from prefmpc_learner.preference import PreferenceFunction
+from prefmpc_learner.problem import ALConfig, TrajKey, split_generators
+from prefmpc_learner.recipes import fit_prefmpc
+from prefmpc_learner.surrogate import features
+from prefmpc_learner.trajectory import Trajectory, simulate_batch
+
+__all__ = ["LABELS", "RUN", "greedy_pool_bound"]
+
+RUN = "prefmpc/pool-oracle"
+LABELS = ("known", "worst")
+SELECT_STREAM = 7919
+"""Second word of the selection states' seed, [seed, SELECT_STREAM]: a stream no run uses."""
+
+
+def greedy_pool_bound(
+    seed: int,
+    config: ALConfig | None = None,
+    *,
+    plant_name: str = "oscillating_masses",
+    n_test: int = 200,
+    n_select: int = 30,
+    labels: str = "known",
+    candidates: int | None = None,
+) -> dict[str, Any]:
+    """The greedy oracle's picks and its final MPC's test settling for one seed (the problem,
+    D^0, pool and test states of `experiment_seed.run_seed` for the same seed and sizes).
+    ``candidates``: score only that many remaining pairs per step, drawn from a stream of their
+    own (all of them by default)."""
+    if labels not in LABELS:
+        raise ValueError(f"labels must be one of {LABELS}")
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(plant_name)
+    al = replace(config or ALConfig(), seed=int(seed), recipe="prefmpc")
+    rng = np.random.default_rng(int(seed))
+    problem, _ = split_generators(al, plant, rng)
+    (g_test,) = rng.spawn(1)  # as run_seed draws its test states
+    test_x0 = np.asarray(plant.sample_x0(g_test, n_test), dtype=float)
+    select_rng = np.random.default_rng([int(seed), SELECT_STREAM])
+    select_x0 = np.asarray(plant.sample_x0(select_rng, n_select), dtype=float)
+
+    pairs = (*problem.initial_pairs, *problem.pool_pairs)
+    trajs: dict[TrajKey, Trajectory] = {}
+    for cid, theta in problem.controllers.items():
+        keys = sorted({key for pair in pairs for key in pair if key[0] == cid})
+        x0s = np.stack([problem.states[s] for _, s in keys])
+        batch = simulate_batch(plant, theta, x0s, al.n_steps, horizon=al.horizon)
+        trajs.update(zip(keys, batch.trajectories, strict=True))
+    oracle = PreferenceFunction(problem.C, al.eps)
+    y = np.array([float(oracle(trajs[a], trajs[b])) for a, b in pairs])
+    fT = features([trajs[a] for a, _ in pairs])
+    fS = features([trajs[b] for _, b in pairs])
+
+    def settling(
+        ids: list[int], step: int, x0s: np.ndarray, last: float | None = None
+    ) -> np.ndarray:
+        """Settling on x0s of the MPC fitted to pairs ``ids`` (the last one labelled ``last``
+        instead of its oracle label when given)."""
+        given = y[ids].copy()
+        if last is not None:
+            given[-1] = last
+        fit = fit_prefmpc(al, fT[ids], fS[ids], given, problem.A, problem.B,
+                          rng=np.random.default_rng([int(seed), step]))  # fmt: skip
+        batch = simulate_batch(plant, fit.theta, x0s, al.n_steps, horizon=al.horizon)
+        return np.atleast_1d(settling_time(batch.trajectories, problem.C, al.eps))
+
+    chosen = list(range(len(problem.initial_pairs)))
+    remaining = list(range(len(chosen), len(pairs)))
+    select_curve = []
+    pick_rng = np.random.default_rng([int(seed), SELECT_STREAM, 1])
+    outcomes = (None,) if labels == "known" else (0.0, 1.0)
+    for step in range(al.iterations * al.n_k):
+        scored = remaining
+        if candidates is not None and candidates < len(remaining):
+            scored = sorted(pick_rng.choice(remaining, size=candidates, replace=False).tolist())
+        scores = [
+            max(float(settling([*chosen, c], step, select_x0, v).mean()) for v in outcomes)
+            for c in scored
+        ]
+        best = int(np.argmin(scores))  # ties: the first in pool order
+        chosen.append(scored[best])
+        remaining.remove(scored[best])
+        select_curve.append(scores[best])
+    kappa = settling(chosen, al.iterations * al.n_k, test_x0)
+    test = {"mean_settling": float(kappa.mean()), "max_settling": int(kappa.max()),
+            "unsettled": int(np.sum(kappa >= al.n_steps))}  # fmt: skip
+    n0 = len(problem.initial_pairs)
+    return {
+        "chosen_pool_pairs": [i - n0 for i in chosen[n0:]],
+        "select_curve": select_curve,
+        "final": {"test": test},
+    }
+
+
+def _task(config: ALConfig, options: dict[str, Any], seed: int) -> dict:
+    """Worker body: one seed on one BLAS thread, as the experiment's workers run theirs."""
+    with threadpool_limits(1):
+        return greedy_pool_bound(seed, config, **options)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m prefmpc_learner.pool_bound",
+                                     description=__doc__.splitlines()[0])  # fmt: skip
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"))
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--n-select", type=int, default=30)
+    parser.add_argument("--iterations", type=int, default=ALConfig.iterations)
+    parser.add_argument("--pool-size", type=int, default=ALConfig.n_pool)
+    parser.add_argument("--labels", choices=LABELS, default="known")
+    parser.add_argument("--candidates", type=int, default=None)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    config = ALConfig(iterations=args.iterations, n_pool=args.pool_size)
+    plant_name, n_test = "oscillating_masses", 200
+    options = {"plant_name": plant_name, "n_test": n_test, "n_select": args.n_select,
+               "labels": args.labels, "candidates": args.candidates}  # fmt: skip
+    work = partial(_task, config, options)
+    context = multiprocessing.get_context("spawn")  # JAX is not fork-safe
+    with ProcessPoolExecutor(args.jobs, mp_context=context, initializer=_procenv.init_worker,
+                             initargs=(None,)) as pool:  # fmt: skip
+        results = dict(zip(args.seeds, pool.map(work, args.seeds), strict=True))
+    doc = {
+        "config": {"plant": plant_name, **options, "al": asdict(config)},
+        "seeds": {str(s): {"strategies": {RUN: r}} for s, r in results.items()},
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(doc, indent=1))
+    means = [r["final"]["test"]["mean_settling"] for r in results.values()]
+    print(f"wrote {args.out / 'results.json'}: {RUN} test mean settling {np.mean(means):.2f} "
+          f"over {len(means)} seeds")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

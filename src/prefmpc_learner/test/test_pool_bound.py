@@ -1,0 +1,63 @@
+"""Tests of prefmpc_learner.pool_bound: the greedy oracle bound of pool-based AL."""
+
+import argparse
+import json
+
+import pytest
+
+from prefmpc_learner import experiment_cli
+from prefmpc_learner.experiment_compare import paired_difference
+from prefmpc_learner.pool_bound import RUN, greedy_pool_bound, main
+from prefmpc_learner.problem import ALConfig
+
+SIZES = {"n_controllers": 5, "n_initial": 6, "n_pool": 12, "n_eval": 3}
+
+
+def test_picks_are_distinct_pool_pairs_and_a_function_of_the_seed():
+    config = ALConfig(**SIZES, iterations=3)
+    a = greedy_pool_bound(0, config, n_test=10, n_select=3)
+    assert a == greedy_pool_bound(0, config, n_test=10, n_select=3)
+    picks = a["chosen_pool_pairs"]
+    assert len(set(picks)) == len(picks) == 3
+    assert all(0 <= i < 12 for i in picks)
+    assert len(a["select_curve"]) == 3
+
+
+def test_same_problem_labels_and_test_states_as_the_experiment(tmp_path):
+    """With no pick and no bagging, the bound's MPC is the fit on D^0, as an experiment's
+    theta^0 is: the same test settling means the same problem, labels and test states."""
+    bound = greedy_pool_bound(1, ALConfig(**SIZES, iterations=0, bagging=False), n_test=10)
+    parser = argparse.ArgumentParser()
+    experiment_cli.add_arguments(parser)
+    args = [
+        "--seeds", "1", "--iterations", "0", "--pool-size", "12", "--initial-size", "6",
+        "--eval-states", "3", "--test-states", "10", "--controllers", "5",
+        "--recipes", "prefmpc", "--strategies", "random", "--no-bagging",
+        "--no-progress", "--out", str(tmp_path),
+    ]  # fmt: skip
+    assert experiment_cli.main(parser.parse_args(args)) == 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    test = doc["seeds"]["1"]["strategies"]["prefmpc/random"]["final"]["test"]
+    assert bound["final"]["test"]["mean_settling"] == test["mean_settling"]
+
+
+def test_the_command_writes_an_experiment_compare_document(tmp_path, capsys):
+    out = tmp_path / "bound"
+    assert main(["--seeds", "0", "--iterations", "1", "--pool-size", "8", "--n-select", "3",
+                 "--out", str(out)]) == 0  # fmt: skip
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["seeds"]["0"]["strategies"][RUN]["chosen_pool_pairs"][0] in range(8)
+    assert RUN in capsys.readouterr().out
+    same = paired_difference(doc, RUN, doc, RUN)["mean_settling"]
+    assert same["mean"] == 0.0
+    assert same["n"] == 1
+
+
+def test_the_label_blind_bound_scores_a_subset_by_its_worse_label():
+    config = ALConfig(**SIZES, iterations=2)
+    blind = greedy_pool_bound(0, config, n_test=10, n_select=3, labels="worst", candidates=4)
+    assert len(set(blind["chosen_pool_pairs"])) == 2
+    assert blind == greedy_pool_bound(0, config, n_test=10, n_select=3, labels="worst",
+                                      candidates=4)  # fmt: skip
+    with pytest.raises(ValueError, match="labels must be one of"):
+        greedy_pool_bound(0, config, labels="best")
