@@ -16,7 +16,7 @@ the fit on every label together with its bootstrap ensemble); each step works on
 still running. Why NumPy and not JAX: with 7 unknowns and at most a few hundred rows, a jitted
 vmapped loop spent its time in XLA's per-operation overhead and in compiling (or loading) one
 program per row capacity; measured on the 384 fits of three experiment seeds, 15 ms a call in
-JAX against 6 ms here (README, "Speed").
+JAX against 6 ms here (README, "Benchmarks").
 
 Certificate: strong convexity gives F(d') >= F(d) + g.(d' - d) + rho ||d' - d||^2 for every
 feasible d', so F(d) - F* <= sum_i max over t >= -d_i of -(g_i t + rho t^2), which is
@@ -41,7 +41,10 @@ STOP_DISTANCE = 1e-9
 """A problem stops once its certified distance to the minimiser, sqrt(gap / rho) by strong
 convexity, is below this relative to max(1, max d): the same labels then give the same theta to
 1e-8 whatever the number of steps, while staying above the rounding floor of the gradient
-(measured: ~1e-10 for rho = 10 on 300 labels)."""
+(measured: ~1e-10 for rho = 10 on 300 labels). At small rho the floor can be higher: on 102 of
+the 3,264 fits of three experiment seeds F stopped resolving a Newton step (gradient ~1e-9)
+before the bound, which divides by the smallest curvature 2 rho, reached 1e-9 (worst 2e-6);
+the step there was ~1e-8, and the relative gap ~1e-14."""
 STEPS = 0.5 ** np.arange(30)
 """Step sizes tried by the line search, largest first."""
 CERTIFIED_REL_GAP = 1e-6
