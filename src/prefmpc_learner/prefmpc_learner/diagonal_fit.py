@@ -41,7 +41,7 @@ STOP_DISTANCE = 1e-9
 """A problem stops once its certified distance to the minimiser, sqrt(gap / rho) by strong
 convexity, is below this relative to max(1, max d): the same labels then give the same theta to
 1e-8 whatever the number of steps, while staying above the rounding floor of the gradient
-(measured: ~1e-10 for rho = 10 on 300 labels). At small rho the floor can be higher: on 102 of
+(measured: ~1e-10 for rho = 10 on 300 labels). At small rho the floor can be higher: on 105 of
 the 3,264 fits of three experiment seeds F stopped resolving a Newton step (gradient ~1e-9)
 before the bound, which divides by the smallest curvature 2 rho, reached 1e-9 (worst 2e-6);
 the step there was ~1e-8, and the relative gap ~1e-14."""
