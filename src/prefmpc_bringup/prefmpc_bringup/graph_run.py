@@ -175,14 +175,14 @@ def run_in_process(settings: RunSettings, on_status: Callable[[LearnerStatus], N
     rclpy.init(context=context)
     executor = make_executor(settings.executor, context)
     nodes: list[GraphNode] = []
-    helpers: list[subprocess.Popen] = []
+    helpers: dict[str, subprocess.Popen] = {}
     try:
         cli_args = ["--ros-args", "--params-file", str(settings.params_file)]
         services = settings.parameter_services
         no_type_service = [] if services else [Parameter(TYPE_DESCRIPTION_PARAM, value=False)]
         for name in settings.nodes:
             if name in OWN_PROCESS:
-                helpers.append(start_process(settings, name))
+                helpers[name] = start_process(settings, name)
                 continue
             overrides = [Parameter(k, value=v) for k, v in settings.parameters(name).items()]
             node = _node_class(name)(
@@ -336,15 +336,27 @@ def merge_recordings(settings: RunSettings, bag: Path, restarts: int) -> None:
     )
 
 
-def stop_processes(processes: list[subprocess.Popen]) -> None:
-    """SIGINT (a recorder closes its bag), then wait; kill what does not stop in 15 s."""
-    for process in processes:
+STOP_GRACE = {"recorder": 15.0}
+"""Seconds a node gets to stop after SIGINT before it is killed: the recorder closes its bag;
+the others hold nothing that is not already on disk (labels are written as they come), and a
+rare node that misses its SIGINT must not hold up the end of a run (`STOP_GRACE_DEFAULT`)."""
+STOP_GRACE_DEFAULT = 5.0
+
+
+def stop_processes(processes: dict[str, subprocess.Popen]) -> None:
+    """SIGINT to every node, then wait; kill what does not stop within its `STOP_GRACE`, and
+    say which node that was."""
+    for process in processes.values():
         if process.poll() is None:
             process.send_signal(signal.SIGINT)
-    for process in processes:
+    start = time.monotonic()
+    for name, process in processes.items():
+        grace = STOP_GRACE.get(name, STOP_GRACE_DEFAULT)
         try:
-            process.wait(timeout=15)
+            process.wait(timeout=max(0.0, start + grace - time.monotonic()))
         except subprocess.TimeoutExpired:
+            print(f"[supervisor] {name} did not stop within {grace:.0f} s of SIGINT: killed",
+                  flush=True)  # fmt: skip
             process.kill()
             process.wait()
 
@@ -383,7 +395,7 @@ def run_in_processes(settings: RunSettings, on_status: Callable[[LearnerStatus],
         used = remote_parameters(executor, monitor, others)
         return record_parameters(settings, json.loads(settings.summary_path.read_text()), used)
     finally:
-        stop_processes(list(processes.values()))
+        stop_processes(processes)
         executor.remove_node(monitor)
         monitor.destroy_node()
         executor.shutdown()
