@@ -41,6 +41,7 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from prefmpc_learner.distances import distance_matrix, trajectory_matrix
+from prefmpc_learner.label_model import profile
 from prefmpc_learner.loop_io import (
     ALResult,
     IterationRecord,
@@ -120,6 +121,8 @@ class ALLoop:
         self._versions: dict[str, int] = {}
         self._trajs: dict[TrajKey, Trajectory] = {}
         self._feats: dict[TrajKey, np.ndarray] = {}
+        self._profiles: dict[TrajKey, np.ndarray] = {}
+        self._pool_ids: list[int] = []
         self._wanted: set = set()
         self._pending: SimulateRequest | LabelRequest | None = None
         self._current: Candidate | None = None
@@ -148,6 +151,8 @@ class ALLoop:
             raise KeyError(f"trajectory {key} was not requested")
         self._trajs[key] = traj
         self._feats[key] = features(traj)
+        if self.config.label_model == "profile":
+            self._profiles[key] = profile([traj], self.problem.C)[0]
         self._wanted.discard(key)
         if not self._wanted:
             self._advance()
@@ -221,16 +226,36 @@ class ALLoop:
         fS = np.stack([self._feats[self.pairs[i][1]] for i in ids])
         return fT, fS, np.array([self.labels[i] for i in ids])
 
+    def _profile_differences(self, ids: list[int]) -> np.ndarray:
+        return np.stack([self._profiles[self.pairs[i][1]] - self._profiles[self.pairs[i][0]]
+                         for i in ids])  # fmt: skip
+
+    @property
+    def _needs_posterior(self) -> bool:
+        """Whether the acquisition scores pairs under a posterior (BALD pool scores, uncertain
+        QS states) rather than a point fit."""
+        cfg = self.config
+        return (self.strategy == "pool" and cfg.acquisition == "bald") or (
+            self.strategy == "qs" and cfg.qs_x0 == "uncertain"
+        )
+
     def _candidates(self, k: int) -> dict[str, Candidate]:
         """The fits of iteration k, by start name."""
         fT, fS, y = self._dataset()
         cfg, problem = self.config, self.problem
         if cfg.recipe == "prefmpc":
-            posterior = (self.strategy == "pool" and cfg.acquisition == "bald") or (
-                self.strategy == "qs" and cfg.qs_x0 == "uncertain"
-            )
+            extra: dict = {"posterior": self._needs_posterior}
+            if cfg.label_model == "profile":  # the label model's posterior is its own
+                rest = [i for i in self._pool_ids if i not in self.labels]
+                unlabelled = None
+                if rest:
+                    unlabelled = (np.stack([self._feats[self.pairs[i][0]] for i in rest]),
+                                  np.stack([self._feats[self.pairs[i][1]] for i in rest]),
+                                  self._profile_differences(rest))  # fmt: skip
+                extra = {"profiles": self._profile_differences(sorted(self.labels)),
+                         "unlabelled": unlabelled}  # fmt: skip
             fit = fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._posterior_rng,
-                              posterior=posterior)  # fmt: skip
+                              **extra)  # fmt: skip
             return {"fit": fit}
         out = {"random": fit_paper(cfg, fT, fS, y, problem.nu, warm=None, rng=self._rng)}
         if self._current is not None:
@@ -291,20 +316,33 @@ class ALLoop:
         return self._geometry
 
     def _z(self, pairs: list[tuple[TrajKey, TrajKey]]) -> np.ndarray:
-        """z = sigma(T2) - sigma(T1) of ``pairs``: (nc,) under the fit, (E, nc) under the
-        ensemble when the fit has one (BALD pool scores, uncertain QS states)."""
+        """The logit of "first preferred" of ``pairs``: (nc,) under the fit, (E, nc) under its
+        posterior when the acquisition needs one (`_needs_posterior`). The fit is the label
+        model when there is one (its Laplace posterior, E = ``ensemble`` draws), else the cost
+        fit, z = sigma(T2) - sigma(T1) (its bootstrap ensemble)."""
         model = self._current
         assert model is not None  # the strategies score pairs only after the first fit
+        if model.label_model is not None:
+            g = np.stack([self._profiles[b] - self._profiles[a] for a, b in pairs])
+            if self._needs_posterior:
+                return model.label_model.sample_logits(g, self.config.ensemble,
+                                                       self._posterior_rng)  # fmt: skip
+            return model.label_model.logit(g)
         G = np.stack([self._feats[b] - self._feats[a] for a, b in pairs])
         return G @ model.weights if model.ensemble is None else model.ensemble @ G.T
 
     def _select(self, k: int, pool_ids: list[int]) -> list[int]:
         cfg = self.config
+        assert self._current is not None  # pool scores come after the first fit
         if self.strategy == "random":
             picks = select_random(len(pool_ids), cfg.n_k, self._rng)
+        elif cfg.acquisition == "eer" and self._current.label_model is not None:
+            score = self._current.label_model.expected_pool_entropy(
+                self._profile_differences(pool_ids)
+            )
+            picks = np.argsort(score, kind="stable")[: cfg.n_k]
         elif cfg.acquisition == "eer":
             model = self._current
-            assert model is not None
             fT, fS, _ = self._dataset()
             cT = np.stack([self._feats[self.pairs[i][0]] for i in pool_ids])
             cS = np.stack([self._feats[self.pairs[i][1]] for i in pool_ids])
@@ -360,7 +398,12 @@ class ALLoop:
         problem, cfg = self.problem, self.config
         initial = list(problem.initial_pairs)
         labeled = self._add_pairs(initial)
-        pool_ids = [] if self.strategy == "qs" else self._add_pairs(problem.pool_pairs)
+        # QS asks only about its own pairs; with a label model the pool is its unlabelled data
+        pool_ids = self._pool_ids = (
+            []
+            if self.strategy == "qs" and cfg.label_model == "none"
+            else self._add_pairs(problem.pool_pairs)
+        )
         yield from self._simulate([key for pair in self.pairs for key in pair])
         yield from self._label(labeled)
         if self.strategy == "full":

@@ -32,7 +32,8 @@ DESCRIPTIONS = {
     "lbfgs_maxiter": "paper recipe: L-BFGS-B iterations",
     "recipe": "how theta is learned: paper or prefmpc",
     "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc eer), ud (U x D^k), "
-    "margin (U alone), bald or eer (expected error reduction; bald, eer prefmpc only)",
+    "margin (U alone), bald or eer (expected error reduction; bald, eer prefmpc only); "
+    "computed on the label model when there is one",
     "qs_x0": "query-synthesis state: auto (the recipe's: paper farthest, prefmpc uncertain), "
     "farthest, uniform or uncertain (expected information gain; prefmpc only)",
     "qs_x0_candidates": "uncertain QS: uniform states tried",
@@ -47,6 +48,10 @@ DESCRIPTIONS = {
     "matrices": "prefmpc recipe: diagonal or full matrices",
     "penalty": "prefmpc recipe: ridge or trace penalty",
     "bagging": "prefmpc recipe: the MPC gets the mean of the bootstrap ensemble's normalized fits",
+    "label_model": "model of the answers the cost is distilled from: auto (the recipe's: paper "
+    "none, prefmpc profile), profile (logistic on the runs' log output and input energy per "
+    "step) or none (the cost is fitted to the labels)",
+    "label_lams": "prefmpc recipe: ridge weights of the label model, chosen from by CV",
 }
 FLAGS = {
     "n_controllers": "controllers",

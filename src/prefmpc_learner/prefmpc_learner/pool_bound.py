@@ -5,13 +5,20 @@ what no learner has: at each step, the pool pair that gives the prefmpc recipe's
 lowest mean settling time on ``n_select`` states drawn apart from the evaluation and test
 states. ``labels="known"`` scores a pair with its oracle label (a chooser that knows the answer
 before it asks); ``labels="worst"`` with the worse of its two possible labels (one that knows
-the performance of every outcome but not the answer, as a pool score does not). The final MPC
+the performance of every outcome but not the answer, as a pool score does not);
+``labels="expected"`` with the mean of the two weighted by the learner's probability of each
+label (a Bayesian chooser whose belief about the answer is the learner's: the label model's,
+or without one the cost fit's bootstrap ensemble mean, better calibrated than its point fit).
+The learner is the configured prefmpc recipe; the pool pairs not chosen are its unlabelled
+pairs, as in a pool run.
+The final MPC
 is scored on the experiment's test states of the same seed, so ``experiment_compare`` pairs it
 with an experiment's runs. Greedy choice is not optimal, so this bounds what a pool score can
 reach in practice, not in theory.
 
 ``python -m prefmpc_learner.pool_bound --seeds 0-19 --jobs 2 --out DIR [--labels worst]
-[--candidates N]`` writes ``DIR/results.json`` with the run ``prefmpc/pool-oracle``.
+[--candidates N] [--label-model none]`` writes ``DIR/results.json`` with the run
+``prefmpc/pool-oracle``.
 """
 
 from __future__ import annotations
@@ -27,13 +34,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.special import expit
 from threadpoolctl import threadpool_limits
 
 from prefmpc_learner import _procenv
 from prefmpc_learner.experiment_config import parse_seeds
+from prefmpc_learner.label_model import profile
 from prefmpc_learner.metrics import settling_time
 from prefmpc_learner.preference import PreferenceFunction
-from prefmpc_learner.problem import ALConfig, TrajKey, split_generators
+from prefmpc_learner.problem import LABEL_MODELS, ALConfig, TrajKey, split_generators
 from prefmpc_learner.recipes import fit_prefmpc
 from prefmpc_learner.surrogate import features
 from prefmpc_learner.trajectory import Trajectory, simulate_batch
@@ -41,7 +50,7 @@ from prefmpc_learner.trajectory import Trajectory, simulate_batch
 __all__ = ["LABELS", "RUN", "greedy_pool_bound"]
 
 RUN = "prefmpc/pool-oracle"
-LABELS = ("known", "worst")
+LABELS = ("known", "worst", "expected")
 SELECT_STREAM = 7919
 """Second word of the selection states' seed, [seed, SELECT_STREAM]: a stream no run uses."""
 
@@ -84,6 +93,24 @@ def greedy_pool_bound(
     y = np.array([float(oracle(trajs[a], trajs[b])) for a, b in pairs])
     fT = features([trajs[a] for a, _ in pairs])
     fS = features([trajs[b] for _, b in pairs])
+    g = profile([trajs[b] for _, b in pairs], problem.C) - profile([trajs[a] for a, _ in pairs],
+                                                                   problem.C)  # fmt: skip
+
+    def fit_on(ids: list[int], given: np.ndarray, step: int, posterior: bool = False):
+        """The recipe's fit on pairs ``ids`` labelled ``given``, the rest of the pool as its
+        unlabelled pairs (as `ALLoop` fits a pool run)."""
+        rest = np.setdiff1d(np.arange(len(pairs)), ids)
+        extra = (
+            {}
+            if al.label_model == "none"
+            else {
+                "profiles": g[ids],
+                "unlabelled": (fT[rest], fS[rest], g[rest]) if rest.size else None,
+            }
+        )
+        return fit_prefmpc(al, fT[ids], fS[ids], given, problem.A, problem.B,
+                           rng=np.random.default_rng([int(seed), step]), posterior=posterior,
+                           **extra)  # fmt: skip
 
     def settling(
         ids: list[int], step: int, x0s: np.ndarray, last: float | None = None
@@ -93,8 +120,7 @@ def greedy_pool_bound(
         given = y[ids].copy()
         if last is not None:
             given[-1] = last
-        fit = fit_prefmpc(al, fT[ids], fS[ids], given, problem.A, problem.B,
-                          rng=np.random.default_rng([int(seed), step]))  # fmt: skip
+        fit = fit_on(ids, given, step)
         batch = simulate_batch(plant, fit.theta, x0s, al.n_steps, horizon=al.horizon)
         return np.atleast_1d(settling_time(batch.trajectories, problem.C, al.eps))
 
@@ -107,10 +133,19 @@ def greedy_pool_bound(
         scored = remaining
         if candidates is not None and candidates < len(remaining):
             scored = sorted(pick_rng.choice(remaining, size=candidates, replace=False).tolist())
-        scores = [
-            max(float(settling([*chosen, c], step, select_x0, v).mean()) for v in outcomes)
-            for c in scored
-        ]
+        outcome = {c: [float(settling([*chosen, c], step, select_x0, v).mean())
+                       for v in outcomes] for c in scored}  # fmt: skip
+        if labels == "expected":  # P(first preferred) under the learner's belief
+            fit = fit_on(chosen, y[chosen], step, posterior=al.label_model == "none")
+            if fit.label_model is not None:  # the label model
+                p1 = expit(fit.label_model.logit(g[scored]))
+            else:  # the cost fit's bootstrap ensemble's mean
+                assert fit.ensemble is not None
+                p1 = expit(fit.ensemble @ (fS[scored] - fT[scored]).T).mean(axis=0)
+            scores = [p1[j] * outcome[c][1] + (1.0 - p1[j]) * outcome[c][0]
+                      for j, c in enumerate(scored)]  # fmt: skip
+        else:
+            scores = [max(outcome[c]) for c in scored]
         best = int(np.argmin(scores))  # ties: the first in pool order
         chosen.append(scored[best])
         remaining.remove(scored[best])
@@ -142,9 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pool-size", type=int, default=ALConfig.n_pool)
     parser.add_argument("--labels", choices=LABELS, default="known")
     parser.add_argument("--candidates", type=int, default=None)
+    parser.add_argument("--label-model", choices=LABEL_MODELS, default="profile")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    config = ALConfig(iterations=args.iterations, n_pool=args.pool_size)
+    config = ALConfig(iterations=args.iterations, n_pool=args.pool_size,
+                      label_model=args.label_model)  # fmt: skip
     plant_name, n_test = "oscillating_masses", 200
     options = {"plant_name": plant_name, "n_test": n_test, "n_select": args.n_select,
                "labels": args.labels, "candidates": args.candidates}  # fmt: skip

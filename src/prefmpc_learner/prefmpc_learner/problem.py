@@ -20,6 +20,7 @@ from prefmpc_mpc.theta import Theta
 __all__ = [
     "ACQUISITIONS",
     "AUTO",
+    "LABEL_MODELS",
     "MATRICES",
     "PENALTIES",
     "QS_X0",
@@ -37,11 +38,12 @@ __all__ = [
 RECIPES = ("paper", "prefmpc")
 ACQUISITIONS = ("ud", "margin", "bald", "eer")
 QS_X0 = ("farthest", "uniform", "uncertain")
+LABEL_MODELS = ("none", "profile")
 AUTO = "auto"
 """``acquisition`` / ``qs_x0`` value meaning: the recipe's own (`RECIPE_DEFAULTS`)."""
 RECIPE_DEFAULTS = {
-    "paper": {"acquisition": "ud", "qs_x0": "farthest"},
-    "prefmpc": {"acquisition": "eer", "qs_x0": "uncertain"},
+    "paper": {"label_model": "none", "acquisition": "ud", "qs_x0": "farthest"},
+    "prefmpc": {"label_model": "profile", "acquisition": "eer", "qs_x0": "uncertain"},
 }
 TERMINALS = ("dare", "learned")
 RHO_RULES = ("scaled", "cv")
@@ -75,8 +77,13 @@ class ALConfig:
     ``qs_x0``: how query synthesis picks its state: "farthest" (eq:greedy_dist), "uniform"
     (the ablation) or "uncertain" (the state and opponent of largest expected information gain
     under the bootstrap ensemble, among ``qs_x0_candidates`` uniform states; prefmpc only).
-    Both default to "auto", the recipe's own (`RECIPE_DEFAULTS`; prefmpc's measured best, see
-    the README).
+    ``label_model`` (prefmpc recipe): "profile" (the labels train a model of the answers,
+    `prefmpc_learner.label_model`, with its ridge chosen from ``label_lams`` by CV; the cost is
+    fitted to that model's probabilities on every simulated pair, labelled or not; the
+    acquisition's probabilities and posterior (a Laplace approximation) are that model's) or
+    "none" (the cost is fitted to the labels, the acquisition asks about the cost fit).
+    ``label_model``, ``acquisition`` and ``qs_x0`` default to "auto", the recipe's own
+    (`RECIPE_DEFAULTS`; prefmpc's measured best, see the README).
     """
 
     n_controllers: int = 10
@@ -112,18 +119,21 @@ class ALConfig:
     matrices: str = "diagonal"
     penalty: str = "ridge"
     bagging: bool = True
+    label_model: str = AUTO
+    label_lams: tuple[float, ...] = (0.5, 5.0, 50.0, 500.0)
 
     def __post_init__(self) -> None:
-        for name in ("acquisition", "qs_x0"):
+        for name in ("label_model", "acquisition", "qs_x0"):
             if getattr(self, name) == AUTO and self.recipe in RECIPE_DEFAULTS:
                 value = RECIPE_DEFAULTS[self.recipe][name]
-                if value == "eer" and self.penalty != "ridge":
+                if value == "eer" and self.penalty != "ridge" and self.label_model == "none":
                     value = "margin"  # eer's refit step is the diagonal ridge fit's
                 object.__setattr__(self, name, value)
         choices = {
             "recipe": RECIPES,
             "acquisition": ACQUISITIONS,
             "qs_x0": QS_X0,
+            "label_model": LABEL_MODELS,
             "terminal": TERMINALS,
             "rho_rule": RHO_RULES,
             "matrices": MATRICES,
@@ -133,14 +143,23 @@ class ALConfig:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.recipe == "paper" and (
-            self.acquisition in ("bald", "eer") or self.qs_x0 == "uncertain"
+            self.acquisition in ("bald", "eer")
+            or self.qs_x0 == "uncertain"
+            or self.label_model != "none"
         ):
-            raise ValueError("bald, eer and uncertain QS need prefmpc's fit: use recipe='prefmpc'")
-        if self.acquisition == "eer" and self.penalty != "ridge":
-            raise ValueError("eer is implemented for the diagonal ridge fit (penalty='ridge')")
+            raise ValueError(
+                "bald, eer, uncertain QS and a label model need prefmpc's fit: use recipe='prefmpc'"
+            )
+        if self.acquisition == "eer" and self.penalty != "ridge" and self.label_model == "none":
+            raise ValueError(
+                "eer on the cost fit is implemented for the diagonal ridge fit (penalty='ridge')"
+            )
         if self.penalty == "ridge" and self.matrices != "diagonal":
             raise ValueError("the ridge penalty is implemented for diagonal matrices only")
         object.__setattr__(self, "rho_grid", tuple(float(r) for r in self.rho_grid))
+        object.__setattr__(self, "label_lams", tuple(float(r) for r in self.label_lams))
+        if not self.label_lams or min(self.label_lams) <= 0.0:
+            raise ValueError("label_lams needs at least one value, all positive")
         if self.floor_labels < 0.0:
             raise ValueError("floor_labels must be >= 0")
         if not self.rho_grid or min(self.rho_grid) <= 0.0 or not self.rho_scale > 0.0:

@@ -13,7 +13,10 @@ candidate is chosen and what the MPC receives:
   MPC gets `stabilizing_theta` of the fit (normalized, Q and R floored, DARE terminal cost).
   The fitted sigma (unnormalized: its scale is the logistic's sharpness) drives the
   acquisition; where it needs a posterior (BALD pool scores, uncertain QS states) a bootstrap
-  ensemble of certified fits at the same rho is it.
+  ensemble of certified fits at the same rho is it. With ``label_model="profile"`` (prefmpc's
+  default) the labels train `prefmpc_learner.label_model` first, and the cost is fitted to that
+  model's probabilities on every simulated pair, labelled or not; the acquisition then asks
+  about the label model.
 """
 
 from __future__ import annotations
@@ -28,7 +31,9 @@ from scipy.special import expit
 from prefmpc_learner import convex_fit, diagonal_fit
 from prefmpc_learner.convex_fit import log_likelihood
 from prefmpc_learner.diagonal_fit import diagonal_columns_of_width
+from prefmpc_learner.label_model import LabelModel, fit_label_model
 from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.strategies import label_entropy
 from prefmpc_mpc.stability import normalized, stabilizing_theta
 from prefmpc_mpc.theta import Theta
 
@@ -52,7 +57,8 @@ class Candidate:
 
     ``theta`` is what the MPC receives, ``weights`` the surrogate's w = (vec Q, vec R, vec P)
     (sigma = phi . w, for the acquisition), ``ensemble`` an (E, F) posterior sample of w or
-    None, ``params`` the warm start of the next paper fit, ``fit`` what to report.
+    None, ``params`` the warm start of the next paper fit, ``label_model`` the model of the
+    answers the cost was distilled from (or None), ``fit`` what to report.
     """
 
     theta: Theta
@@ -60,6 +66,7 @@ class Candidate:
     loss: float
     params: np.ndarray | None = None
     ensemble: np.ndarray | None = None
+    label_model: LabelModel | None = None
     fit: dict[str, Any] = field(default_factory=dict)
 
 
@@ -163,8 +170,16 @@ def fit_prefmpc(
     *,
     rng: np.random.Generator,
     posterior: bool = False,
+    profiles: np.ndarray | None = None,
+    unlabelled: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Candidate:
     """prefmpc's fit: the certified fit on every label at rho from ``config.rho_rule``.
+
+    With ``config.label_model`` "profile" the labels ``y`` first train the label model on
+    ``profiles`` (the labelled pairs' profile differences, `label_model.profile`), and the
+    rows fitted below are the labelled pairs and ``unlabelled`` (phi of first runs, phi of
+    second runs, profile differences), each with the model's probability as its label; n is
+    then their number.
 
     "scaled" (the default, `scaled_rho`) costs one fit; "cv" fits the whole grid. Measured on
     held-out states (README), the CV log-likelihood picks too large a rho at 20-40 labels: it
@@ -178,6 +193,16 @@ def fit_prefmpc(
     Otherwise ``rng`` is not used. The acquisition's ``weights`` are the fit on every label.
     """
     nu = B.shape[1]
+    label_model = None
+    if config.label_model == "profile":
+        if profiles is None:
+            raise ValueError("label_model='profile' needs the labelled pairs' profiles")
+        label_model = fit_label_model(profiles, y, config.label_lams,
+                                      cv_folds(y.shape[0], config.cv_folds))  # fmt: skip
+        if unlabelled is not None:
+            fT, fS = np.vstack([fT, unlabelled[0]]), np.vstack([fS, unlabelled[1]])
+            profiles = np.vstack([profiles, unlabelled[2]])
+        y = expit(label_model.logit(profiles))
     n = y.shape[0]
     counts = np.zeros((0, n))
     if posterior or config.bagging:
@@ -204,6 +229,7 @@ def fit_prefmpc(
         weights=np.asarray(final.w, dtype=float),
         loss=float(final.loss),
         ensemble=ensemble,
+        label_model=label_model,
         fit={
             "recipe": "prefmpc",
             "rho_rule": config.rho_rule,
@@ -214,6 +240,8 @@ def fit_prefmpc(
             "rel_gap": float(final.rel_gap),
             "worst_rel_gap": max(float(f.rel_gap) for f in fits),
             "n_fits": len(fits),
+            "n_rows": n,
+            **(label_model.report() if label_model is not None else {}),
         },
     )
 
@@ -249,7 +277,6 @@ def expected_pool_entropy(
         step = np.linalg.solve(Hc, -grad[:, :, None])[:, :, 0]
         D = np.zeros((Gc.shape[0], d.size))
         D[:, free] = np.maximum(d[free][None, :] + step, 0.0)
-        Z = D @ Gc.T  # (refit c, candidate j)
-        H_pool = (np.logaddexp(0.0, Z) - Z * expit(Z)).sum(axis=1)
+        H_pool = label_entropy(D @ Gc.T).sum(axis=1)  # Z: (refit c, candidate j)
         score += (pc if yc == 1.0 else 1.0 - pc) * H_pool
     return score

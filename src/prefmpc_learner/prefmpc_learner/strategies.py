@@ -19,6 +19,7 @@ __all__ = [
     "STRATEGIES",
     "bald",
     "farthest_point",
+    "label_entropy",
     "random_diagonal_theta",
     "select_pool",
     "select_random",
@@ -94,6 +95,12 @@ def select_pool(
     return np.array(picked, dtype=int)
 
 
+def label_entropy(Z: np.ndarray) -> np.ndarray:
+    """H(expit(z)) = softplus(z) - z expit(z), elementwise: a label's entropy from its logit,
+    without log(0) at any |z|."""
+    return np.logaddexp(0.0, Z) - Z * expit(Z)
+
+
 def bald(Z: np.ndarray) -> np.ndarray:
     """Expected information gain of each candidate's label about theta (BALD, Houlsby et al.
     2011): H(mean_e p_e) - mean_e H(p_e), with p_e = expit(z_e) under posterior sample e.
@@ -102,10 +109,8 @@ def bald(Z: np.ndarray) -> np.ndarray:
     are taken from z directly (stable for any |z|). Returns (nc,) values in [0, log 2].
     """
     Z = np.asarray(Z, dtype=float)
-    p = expit(Z)
-    mean_p = p.mean(axis=0)
-    # H(expit(z)) = softplus(z) - z expit(z), without log(0)
-    h_each = (np.logaddexp(0.0, Z) - Z * p).mean(axis=0)
+    mean_p = expit(Z).mean(axis=0)
+    h_each = label_entropy(Z).mean(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         h_mean = -(xlogy(mean_p, mean_p) + xlogy(1.0 - mean_p, 1.0 - mean_p))
     return np.maximum(h_mean - h_each, 0.0)

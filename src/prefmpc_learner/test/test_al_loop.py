@@ -108,7 +108,7 @@ def test_ask_tell_protocol(plant):
 
 PREFMPC = ALConfig(
     **{**SMALL.__dict__, "recipe": "prefmpc", "acquisition": "auto", "qs_x0": "auto",
-       "rho_grid": (1e-3, 1e-1), "ensemble": 4, "qs_x0_candidates": 3}
+       "label_model": "auto", "rho_grid": (1e-3, 1e-1), "ensemble": 4, "qs_x0_candidates": 3}
 )  # fmt: skip
 
 
@@ -127,6 +127,12 @@ def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
             assert (h.fit["rho"] in PREFMPC.rho_grid) == (rule == "cv")
             assert h.stability["stable"], (name, h.iteration, h.stability)
             assert h.stability["spectral_radius"] < 1.0
+            # the cost is distilled from the label model on every simulated pair: the pool's
+            # (QS: the pool's and its own)
+            assert h.fit["label_model_distance_bound"] <= 1e-9
+            assert h.fit["label_model_lam"] in config.label_lams
+            own = h.iteration if name == "qs" else 0
+            assert h.fit["n_rows"] == config.n_initial + config.n_pool + own
     # label-only: other evaluation states change what is reported, never what is learned
     other = ALConfig(**{**config.__dict__, "n_eval": 5})
     b = run_direct(other, plant)
@@ -147,15 +153,29 @@ def test_prefmpc_bald_and_uncertain_synthesis(plant):
     assert [h.theta for h in a["qs"].history] == [h.theta for h in b["qs"].history]
 
 
+def test_without_a_label_model_the_cost_is_fitted_to_the_labels(plant):
+    cfg = ALConfig(**{**PREFMPC.__dict__, "label_model": "none", "strategies": ("pool", "qs")})
+    a = run_direct(cfg, plant)
+    for res in a.values():
+        for h in res.history:
+            assert h.fit["n_rows"] == h.n_labels
+            assert "label_model_lam" not in h.fit
+    assert len(a["qs"].pairs) == cfg.n_initial + cfg.iterations  # QS without the pool
+
+
 def test_prefmpc_defaults_and_the_options_each_fit_supports():
-    assert (PREFMPC.acquisition, PREFMPC.qs_x0) == ("eer", "uncertain")
-    assert ALConfig(penalty="trace").acquisition == "margin"  # eer needs the ridge fit
+    defaults = (PREFMPC.label_model, PREFMPC.acquisition, PREFMPC.qs_x0)
+    assert defaults == ("profile", "eer", "uncertain")
+    assert ALConfig(penalty="trace").acquisition == "eer"  # the label model's eer
+    # without a label model eer is the cost fit's, which needs the ridge fit
+    assert ALConfig(penalty="trace", label_model="none").acquisition == "margin"
     with pytest.raises(ValueError, match="ridge"):
-        ALConfig(penalty="trace", acquisition="eer")
+        ALConfig(penalty="trace", label_model="none", acquisition="eer")
 
 
 def test_paper_recipe_rejects_posterior_options():
-    for options in ({"acquisition": "bald"}, {"acquisition": "eer"}, {"qs_x0": "uncertain"}):
+    for options in ({"acquisition": "bald"}, {"acquisition": "eer"}, {"qs_x0": "uncertain"},
+                    {"label_model": "profile"}):  # fmt: skip
         with pytest.raises(ValueError, match="prefmpc's fit"):
             ALConfig(recipe="paper", **options)
     with pytest.raises(ValueError, match="recipe"):

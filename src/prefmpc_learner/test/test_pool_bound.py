@@ -61,3 +61,12 @@ def test_the_label_blind_bound_scores_a_subset_by_its_worse_label():
                                       candidates=4)  # fmt: skip
     with pytest.raises(ValueError, match="labels must be one of"):
         greedy_pool_bound(0, config, labels="best")
+
+
+def test_the_expected_label_bound_scores_between_its_two_outcomes():
+    config = ALConfig(**SIZES, iterations=2)
+    bayes = greedy_pool_bound(0, config, n_test=10, n_select=3, labels="expected", candidates=4)
+    worst = greedy_pool_bound(0, config, n_test=10, n_select=3, labels="worst", candidates=4)
+    assert len(set(bayes["chosen_pool_pairs"])) == 2
+    # a mean of the two outcomes is never above the worse of them, step for step
+    assert bayes["select_curve"][0] <= worst["select_curve"][0]

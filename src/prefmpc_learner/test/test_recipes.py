@@ -38,7 +38,7 @@ def test_scaled_rho_follows_the_units(penalty):
 def test_prefmpc_theta_is_unit_free():
     """Features scaled by a^2 (x and u in other units) give the same MPC theta."""
     plant = oscillating_masses()
-    config = ALConfig()
+    config = ALConfig(label_model="none")
     fT, fS, y = _data(1.0)
     a = fit_prefmpc(config, fT, fS, y, plant.A, plant.B, rng=np.random.default_rng(0))
     b = fit_prefmpc(config, 100 * fT, 100 * fS, y, plant.A, plant.B, rng=np.random.default_rng(0))
@@ -49,7 +49,7 @@ def test_prefmpc_theta_is_unit_free():
 
 def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
     plant = oscillating_masses()
-    config = ALConfig(ensemble=4)
+    config = ALConfig(ensemble=4, label_model="none")
     fT, fS, y = _data(1.0)
     bagged = fit_prefmpc(config, fT, fS, y, plant.A, plant.B, rng=np.random.default_rng(3))
     counts = np.random.default_rng(3).multinomial(y.size, np.full(y.size, 1 / y.size), size=4)
@@ -61,7 +61,7 @@ def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
                                atol=1e-9)  # fmt: skip
     assert bagged.fit["bagged"]
     assert bagged.ensemble is None
-    single = fit_prefmpc(ALConfig(bagging=False), fT, fS, y, plant.A, plant.B,
+    single = fit_prefmpc(ALConfig(bagging=False, label_model="none"), fT, fS, y, plant.A, plant.B,
                          rng=np.random.default_rng(3))  # fmt: skip
     # the acquisition's fit, to rounding (a batch of 5 fits is not a batch of 1 for BLAS)
     np.testing.assert_allclose(bagged.weights, single.weights, rtol=1e-13, atol=1e-15)
@@ -96,3 +96,27 @@ def test_expected_error_reduction_follows_the_exact_refits():
         exact += weight * _entropy(np.stack([r.w for r in refits]) @ (cS - cT).T)
     np.testing.assert_allclose(approx, exact, rtol=2e-2)
     assert np.argmin(approx) == np.argmin(exact)
+
+
+def test_the_label_model_recipe_distils_the_cost_from_the_model_on_every_pair():
+    plant = oscillating_masses()
+    config = ALConfig(ensemble=4)
+    fT, fS, y = _data(1.0, n=40)
+    g = np.random.default_rng(5).normal(size=(40, 61))
+    with pytest.raises(ValueError, match="profiles"):
+        fit_prefmpc(config, fT, fS, y, plant.A, plant.B, rng=np.random.default_rng(0))
+    labelled = slice(0, 25)
+    rest = slice(25, 40)
+    fit = fit_prefmpc(config, fT[labelled], fS[labelled], y[labelled], plant.A, plant.B,
+                      rng=np.random.default_rng(0), profiles=g[labelled],
+                      unlabelled=(fT[rest], fS[rest], g[rest]))  # fmt: skip
+    assert fit.fit["n_rows"] == 40
+    assert fit.label_model is not None
+    # the cost fit of every pair labelled with the model's probability (to rounding: the
+    # probabilities here are computed apart)
+    p = 1.0 / (1.0 + np.exp(-fit.label_model.logit(g)))
+    plain = fit_prefmpc(ALConfig(ensemble=4, label_model="none"), fT, fS, p, plant.A, plant.B,
+                        rng=np.random.default_rng(0))  # fmt: skip
+    np.testing.assert_allclose(fit.weights, plain.weights, rtol=1e-12, atol=1e-18)
+    for M in ("Q", "R", "P"):
+        np.testing.assert_allclose(getattr(fit.theta, M), getattr(plain.theta, M), rtol=1e-10)

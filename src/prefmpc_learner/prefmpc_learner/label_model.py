@@ -1,0 +1,149 @@
+"""The learner's model of the person's answers: a logistic regression on the runs' time profiles.
+
+sigma_theta must be quadratic in the trajectory to be the MPC's cost, but as a model of which
+of two runs a person prefers it is poor: it sums the states' and inputs' energy over time, so a
+run that settles late but small and one that settles early but large look alike. On the pool's
+held-out pairs of seeds 100-109 at 40 labels (README, "Label model"), it predicts 81% of the
+oracle's answers with log-loss 0.50; this model, on the logarithm of the output's and the
+input's energy at every step, 85% with log-loss 0.34. The prefmpc recipe therefore learns in
+two steps (`prefmpc_learner.recipes.fit_prefmpc`): this model from the labels, then the MPC
+cost from this model's probabilities on every pair the learner has simulated, labelled or not
+(distillation; a pair it never asked about still carries the model's graded opinion).
+
+The model: P(first run preferred) = expit(g . w), g = profile(second) - profile(first),
+columns scaled by their largest |g| on the labelled pairs, ridge (lam / 2) ||w||^2, lam chosen
+from ``lams`` by the K-fold cross-validated log-likelihood of the labels (the probabilities
+are what the cost fit receives, so their calibration is the criterion). The fit is a damped
+Newton method to a gradient norm of at most ``GRAD_TOL``; strong convexity bounds the distance
+to the unique optimum by |grad| / lam, reported as ``distance_bound``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import expit
+
+from prefmpc_learner.strategies import label_entropy
+from prefmpc_learner.trajectory import Trajectory
+
+__all__ = ["GRAD_TOL", "PROFILE_FLOOR", "LabelModel", "fit_label_model", "profile"]
+
+PROFILE_FLOOR = 1e-12
+"""Added to the energies before the logarithm: an output or input below 1e-6 (in its units)
+counts as zero, so an exactly settled run gives finite features."""
+GRAD_TOL = 1e-10
+"""Gradient norm at which the Newton method stops (the loss is a sum over the labels)."""
+
+
+def profile(trajs: Sequence[Trajectory], C: np.ndarray) -> np.ndarray:
+    """(n, 2N + 1): log(||C x_t||^2 + floor) for t = 0..N, then log(||u_t||^2 + floor) for
+    t = 0..N-1: what a person sees on the run's plot, step by step."""
+    x = np.stack([t.x for t in trajs])
+    u = np.stack([t.u for t in trajs])
+    y2 = np.einsum("nti,ji,jk,ntk->nt", x, C, C, x)
+    u2 = np.einsum("nti,nti->nt", u, u)
+    return np.log(np.concatenate([y2, u2], axis=1) + PROFILE_FLOOR)
+
+
+@dataclass(frozen=True, eq=False)
+class LabelModel:
+    """A fitted label model: ``weights`` on the scaled profile differences, their ``scale``,
+    the ridge ``lam`` chosen, its CV log-likelihoods, and the fit's certificate."""
+
+    weights: np.ndarray
+    scale: np.ndarray
+    lam: float
+    hessian: np.ndarray
+    cv_loglik: tuple[float, ...]
+    grad_norm: float
+
+    @property
+    def distance_bound(self) -> float:
+        """Upper bound on ||w - w*|| (strong convexity with modulus lam)."""
+        return self.grad_norm / self.lam
+
+    def logit(self, g: np.ndarray) -> np.ndarray:
+        """z with P(first preferred) = expit(z), for profile differences ``g`` (m, P)."""
+        return (np.asarray(g, dtype=float) / self.scale) @ self.weights
+
+    def sample_logits(self, g: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+        """(n, m) logits under ``n`` draws of the Laplace posterior N(w, H^-1) at the fit."""
+        L = np.linalg.cholesky(np.linalg.inv(self.hessian))
+        draws = self.weights + rng.standard_normal((n, self.weights.size)) @ L.T
+        return draws @ (np.asarray(g, dtype=float) / self.scale).T
+
+    def expected_pool_entropy(self, g: np.ndarray) -> np.ndarray:
+        """Expected error reduction for this model (as `recipes.expected_pool_entropy` for the
+        cost fit): for each candidate c of ``g`` (m, P), E over y_c ~ expit(z_c) of the
+        candidates' total label entropy after adding (c, y_c), the refit one Newton step from
+        this optimum (exact for the quadratic model of the loss there)."""
+        X = np.asarray(g, dtype=float) / self.scale
+        p = expit(X @ self.weights)
+        Hc = self.hessian[None] + (p * (1.0 - p))[:, None, None] * X[:, :, None] * X[:, None, :]
+        score = np.zeros(X.shape[0])
+        for label, prob in ((1.0, p), (0.0, 1.0 - p)):
+            step = np.linalg.solve(Hc, ((p - label)[:, None] * X)[:, :, None])[:, :, 0]
+            score += prob * label_entropy((self.weights - step) @ X.T).sum(axis=1)
+        return score
+
+    def report(self) -> dict[str, object]:
+        return {
+            "label_model_lam": self.lam,
+            "label_model_cv_loglik": list(self.cv_loglik),
+            "label_model_distance_bound": self.distance_bound,
+        }
+
+
+def _newton(X: np.ndarray, y: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """argmin sum_i softplus(z_i) - y_i z_i + lam/2 ||w||^2, z = X w: w, the Hessian, |grad|."""
+    w = np.zeros(X.shape[1])
+    eye = np.eye(X.shape[1])
+
+    def loss(v: np.ndarray) -> float:
+        z = X @ v
+        return float(np.sum(np.logaddexp(0.0, z) - y * z) + 0.5 * lam * v @ v)
+
+    for _ in range(200):
+        p = expit(X @ w)
+        grad = X.T @ (p - y) + lam * w
+        H = (X.T * (p * (1.0 - p))) @ X + lam * eye
+        if np.linalg.norm(grad) <= GRAD_TOL:
+            return w, H, float(np.linalg.norm(grad))
+        step = np.linalg.solve(H, grad)
+        t, f0, slope = 1.0, loss(w), float(grad @ step)
+        while loss(w - t * step) > f0 - 0.25 * t * slope and t > 1e-12:
+            t *= 0.5
+        w = w - t * step
+    p = expit(X @ w)
+    H = (X.T * (p * (1.0 - p))) @ X + lam * eye
+    return w, H, float(np.linalg.norm(X.T @ (p - y) + lam * w))
+
+
+def fit_label_model(
+    g: np.ndarray, y: np.ndarray, lams: Sequence[float], folds: np.ndarray
+) -> LabelModel:
+    """The label model of labels ``y`` (1: first preferred; 0.5: tie) on profile differences
+    ``g`` (n, P), ``lam`` by the CV log-likelihood over ``lams`` with fold ``folds[i]`` of
+    label i (ties: the larger lam)."""
+    g = np.asarray(g, dtype=float)
+    y = np.asarray(y, dtype=float)
+    scale = np.abs(g).max(axis=0)
+    scale = np.where(scale > 0.0, scale, 1.0)
+    X = g / scale
+    k = int(folds.max()) + 1
+    scores = []
+    for lam in lams:
+        total = 0.0
+        for f in range(k) if k > 1 else ():
+            held = folds == f
+            w, _, _ = _newton(X[~held], y[~held], lam)
+            z = X[held] @ w
+            total += float(np.sum(y[held] * z - np.logaddexp(0.0, z)))
+        scores.append(total / y.size)
+    rounded = np.round(scores, 12)
+    best = max(range(len(lams)), key=lambda j: (rounded[j], lams[j]))
+    w, H, grad_norm = _newton(X, y, float(lams[best]))
+    return LabelModel(w, scale, float(lams[best]), H, tuple(scores), grad_norm)

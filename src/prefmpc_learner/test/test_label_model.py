@@ -1,0 +1,102 @@
+"""Tests of prefmpc_learner.label_model: the profile, a certified and order-free fit, lam by
+CV, expected error reduction against exact refits, the Laplace draws."""
+
+import numpy as np
+import pytest
+from scipy.special import expit
+
+from prefmpc_learner.label_model import (
+    GRAD_TOL,
+    PROFILE_FLOOR,
+    _newton,
+    fit_label_model,
+    profile,
+)
+from prefmpc_learner.recipes import cv_folds
+from prefmpc_learner.strategies import label_entropy
+from prefmpc_learner.trajectory import Trajectory
+
+LAMS = (0.5, 5.0, 50.0, 500.0)
+
+
+def _problem(n: int, noise: float, seed: int = 0):
+    """Profile differences and labels drawn from a logistic model on them."""
+    truth = np.random.default_rng(99).normal(size=12) * 2.0
+    rng = np.random.default_rng(seed)
+    g = rng.normal(size=(n, 12))
+    p = expit(g @ truth)
+    y = (rng.random(n) < p).astype(float)
+    flip = rng.random(n) < noise
+    y[flip] = 1.0 - y[flip]
+    return g, y
+
+
+def test_profile_is_the_log_energy_of_outputs_then_inputs():
+    x = np.zeros((4, 2))
+    x[:, 0] = [2.0, 1.0, 0.5, 0.0]
+    u = np.array([[3.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0]])
+    got = profile([Trajectory(x=x, u=u)], C)[0]
+    expected = np.log(np.array([4.0, 1.0, 0.25, 0.0, 9.0, 0.0, 1.0]) + PROFILE_FLOOR)
+    np.testing.assert_allclose(got, expected, rtol=1e-14)
+
+
+def test_fit_is_certified_and_a_function_of_the_labels_alone():
+    g, y = _problem(60, 0.1)
+    model = fit_label_model(g, y, LAMS, cv_folds(60, 5))
+    assert model.grad_norm <= GRAD_TOL
+    assert model.distance_bound <= 1e-9
+    # the same labels in another order (other folds too) give the same lam and weights
+    order = np.random.default_rng(1).permutation(60)
+    other = fit_label_model(g[order], y[order], LAMS, cv_folds(60, 5)[order])
+    assert other.lam == model.lam
+    np.testing.assert_allclose(other.weights, model.weights, atol=1e-9)
+    # and the model predicts the labels' generator better than chance on new pairs
+    g_new, y_new = _problem(400, 0.0, seed=5)
+    assert np.mean((model.logit(g_new) > 0) == (y_new > 0.5)) > 0.7
+
+
+def test_cv_shrinks_more_when_the_labels_carry_less():
+    g, clean = _problem(80, 0.0)
+    _, noisy = _problem(80, 0.45)
+    folds = cv_folds(80, 5)
+    assert fit_label_model(g, noisy, LAMS, folds).lam > fit_label_model(g, clean, LAMS, folds).lam
+
+
+def test_expected_error_reduction_follows_the_exact_refits():
+    g, y = _problem(50, 0.1, seed=3)
+    gc, _ = _problem(10, 0.0, seed=4)
+    model = fit_label_model(g, y, (5.0,), cv_folds(50, 5))
+    approx = model.expected_pool_entropy(gc)
+    X, Xc = g / model.scale, gc / model.scale
+    p = expit(Xc @ model.weights)
+    exact = np.zeros(len(gc))
+    for label, weight in ((1.0, p), (0.0, 1.0 - p)):
+        for c in range(len(gc)):
+            w, _, _ = _newton(np.vstack([X, Xc[c]]), np.append(y, label), model.lam)
+            exact[c] += weight[c] * label_entropy(Xc @ w).sum()
+    np.testing.assert_allclose(approx, exact, rtol=2e-2)
+    assert np.argmin(approx) == np.argmin(exact)
+
+
+def test_laplace_draws_centre_on_the_fit_and_follow_the_generator():
+    g, y = _problem(40, 0.1)
+    model = fit_label_model(g, y, LAMS, cv_folds(40, 5))
+    a = model.sample_logits(g[:5], 4000, np.random.default_rng(2))
+    b = model.sample_logits(g[:5], 4000, np.random.default_rng(2))
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (4000, 5)
+    spread = a.std(axis=0)
+    assert np.all(np.abs(a.mean(axis=0) - model.logit(g[:5])) < 5 * spread / np.sqrt(4000))
+
+
+def test_ties_are_soft_labels():
+    g, y = _problem(30, 0.0)
+    y[:10] = 0.5
+    model = fit_label_model(g, y, LAMS, cv_folds(30, 5))
+    assert model.distance_bound <= 1e-9
+    with pytest.raises(AssertionError):  # a tie is not a win: the fit differs from y = 1
+        np.testing.assert_allclose(
+            fit_label_model(g, np.where(y == 0.5, 1.0, y), LAMS, cv_folds(30, 5)).weights,
+            model.weights,
+        )
