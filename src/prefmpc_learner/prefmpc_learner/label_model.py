@@ -3,12 +3,13 @@
 sigma_theta must be quadratic in the trajectory to be the MPC's cost, but as a model of which
 of two runs a person prefers it is poor: it sums the states' and inputs' energy over time, so a
 run that settles late but small and one that settles early but large look alike. On the pool's
-held-out pairs of seeds 100-109 at 40 labels (README, "Label model"), it predicts 81% of the
-oracle's answers with log-loss 0.50; this model, on the logarithm of the output's and the
-input's energy at every step, 85% with log-loss 0.34. The prefmpc recipe therefore learns in
-two steps (`prefmpc_learner.recipes.fit_prefmpc`): this model from the labels, then the MPC
-cost from this model's probabilities on every pair the learner has simulated, labelled or not
-(distillation; a pair it never asked about still carries the model's graded opinion).
+held-out pairs of seeds 100-119 (`prefmpc_learner.label_accuracy`, README "Label model"), at 40
+labels it predicts 81% of the oracle's answers with log-loss 0.61; this model, on the logarithm
+of the output's and the input's energy at every step, 85% with log-loss 0.37. The prefmpc
+recipe therefore learns in two steps (`prefmpc_learner.recipes.fit_prefmpc`): this model from
+the labels, then the MPC cost from this model's probabilities on every pair the learner has
+simulated, labelled or not (distillation; a pair it never asked about still carries the
+model's graded opinion).
 
 The model: P(first run preferred) = expit(g . w), g = profile(second) - profile(first),
 columns scaled by their largest |g| on the labelled pairs, ridge (lam / 2) ||w||^2, lam chosen
@@ -114,8 +115,11 @@ def _newton(X: np.ndarray, y: np.ndarray, lam: float) -> tuple[np.ndarray, np.nd
             return w, H, float(np.linalg.norm(grad))
         step = np.linalg.solve(H, grad)
         t, f0, slope = 1.0, loss(w), float(grad @ step)
-        while loss(w - t * step) > f0 - 0.25 * t * slope and t > 1e-12:
-            t *= 0.5
+        # Armijo on the loss, unless the predicted decrease is below the loss's rounding: then
+        # Newton is in its quadratic phase and the full step is taken
+        if slope > 1e-12 * max(1.0, abs(f0)):
+            while loss(w - t * step) > f0 - 0.25 * t * slope and t > 1e-12:
+                t *= 0.5
         w = w - t * step
     p = expit(X @ w)
     H = (X.T * (p * (1.0 - p))) @ X + lam * eye

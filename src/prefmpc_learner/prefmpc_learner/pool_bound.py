@@ -28,7 +28,7 @@ import json
 import multiprocessing
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -39,13 +39,11 @@ from threadpoolctl import threadpool_limits
 
 from prefmpc_learner import _procenv
 from prefmpc_learner.experiment_config import parse_seeds
-from prefmpc_learner.label_model import profile
 from prefmpc_learner.metrics import settling_time
-from prefmpc_learner.preference import PreferenceFunction
-from prefmpc_learner.problem import LABEL_MODELS, ALConfig, TrajKey, split_generators
+from prefmpc_learner.oracle_pool import oracle_pool
+from prefmpc_learner.problem import LABEL_MODELS, ALConfig
 from prefmpc_learner.recipes import fit_prefmpc
-from prefmpc_learner.surrogate import features
-from prefmpc_learner.trajectory import Trajectory, simulate_batch
+from prefmpc_learner.trajectory import simulate_batch
 
 __all__ = ["LABELS", "RUN", "greedy_pool_bound"]
 
@@ -71,30 +69,11 @@ def greedy_pool_bound(
     own (all of them by default)."""
     if labels not in LABELS:
         raise ValueError(f"labels must be one of {LABELS}")
-    from prefmpc_plant.model import plant_by_name
-
-    plant = plant_by_name(plant_name)
-    al = replace(config or ALConfig(), seed=int(seed), recipe="prefmpc")
-    rng = np.random.default_rng(int(seed))
-    problem, _ = split_generators(al, plant, rng)
-    (g_test,) = rng.spawn(1)  # as run_seed draws its test states
-    test_x0 = np.asarray(plant.sample_x0(g_test, n_test), dtype=float)
+    data = oracle_pool(seed, config or ALConfig(), plant_name, n_test)
+    plant, al, problem, pairs = data.plant, data.config, data.problem, data.pairs
+    y, fT, fS, g, test_x0 = data.y, data.f_first, data.f_second, data.g, data.test_x0
     select_rng = np.random.default_rng([int(seed), SELECT_STREAM])
     select_x0 = np.asarray(plant.sample_x0(select_rng, n_select), dtype=float)
-
-    pairs = (*problem.initial_pairs, *problem.pool_pairs)
-    trajs: dict[TrajKey, Trajectory] = {}
-    for cid, theta in problem.controllers.items():
-        keys = sorted({key for pair in pairs for key in pair if key[0] == cid})
-        x0s = np.stack([problem.states[s] for _, s in keys])
-        batch = simulate_batch(plant, theta, x0s, al.n_steps, horizon=al.horizon)
-        trajs.update(zip(keys, batch.trajectories, strict=True))
-    oracle = PreferenceFunction(problem.C, al.eps)
-    y = np.array([float(oracle(trajs[a], trajs[b])) for a, b in pairs])
-    fT = features([trajs[a] for a, _ in pairs])
-    fS = features([trajs[b] for _, b in pairs])
-    g = profile([trajs[b] for _, b in pairs], problem.C) - profile([trajs[a] for a, _ in pairs],
-                                                                   problem.C)  # fmt: skip
 
     def fit_on(ids: list[int], given: np.ndarray, step: int, posterior: bool = False):
         """The recipe's fit on pairs ``ids`` labelled ``given``, the rest of the pool as its

@@ -100,3 +100,17 @@ def test_ties_are_soft_labels():
             fit_label_model(g, np.where(y == 0.5, 1.0, y), LAMS, cv_folds(30, 5)).weights,
             model.weights,
         )
+
+
+def test_newton_reaches_its_tolerance_where_armijo_cannot_see_the_decrease():
+    """Near the optimum the predicted decrease falls below the loss's rounding (|grad| ~ 1e-8
+    at a loss ~ 10): the full step must still be taken, on every problem of this batch."""
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(300):
+        n = int(rng.integers(20, 41))
+        g = rng.normal(size=(n, 61)) * rng.uniform(0.1, 1.0, size=61)
+        y = (rng.random(n) < expit(g @ rng.normal(size=61))).astype(float)
+        for lam in LAMS[:2]:
+            worst = max(worst, _newton(g / np.abs(g).max(axis=0), y, lam)[2])
+    assert worst <= GRAD_TOL

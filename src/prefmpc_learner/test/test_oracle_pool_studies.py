@@ -1,4 +1,5 @@
-"""Tests of prefmpc_learner.pool_bound: the greedy oracle bound of pool-based AL."""
+"""Tests of the studies on an oracle-labelled pool: prefmpc_learner.pool_bound (the greedy
+oracle bound of pool-based AL) and prefmpc_learner.label_accuracy."""
 
 import argparse
 import json
@@ -7,6 +8,8 @@ import pytest
 
 from prefmpc_learner import experiment_cli
 from prefmpc_learner.experiment_compare import paired_difference
+from prefmpc_learner.label_accuracy import MODELS, held_out_scores
+from prefmpc_learner.label_accuracy import main as label_accuracy_main
 from prefmpc_learner.pool_bound import RUN, greedy_pool_bound, main
 from prefmpc_learner.problem import ALConfig
 
@@ -70,3 +73,22 @@ def test_the_expected_label_bound_scores_between_its_two_outcomes():
     assert len(set(bayes["chosen_pool_pairs"])) == 2
     # a mean of the two outcomes is never above the worse of them, step for step
     assert bayes["select_curve"][0] <= worst["select_curve"][0]
+
+
+def test_label_accuracy_scores_both_models_on_the_held_out_pairs(capsys):
+    config = ALConfig(**SIZES)
+    scores = held_out_scores(0, 9, config)
+    assert scores == held_out_scores(0, 9, config)
+    assert set(scores) == set(MODELS)
+    for accuracy, loss in scores.values():
+        assert 0.0 <= accuracy <= 1.0
+        assert loss > 0.0
+    with pytest.raises(ValueError, match="label"):
+        held_out_scores(0, 3, config)  # fewer labels than D^0
+
+
+def test_label_accuracy_prints_a_row_per_model_and_label_count(capsys):
+    assert label_accuracy_main(["--seeds", "0", "--labels", "25"]) == 0
+    out = capsys.readouterr().out
+    assert "| 25       | cost fit" in out
+    assert "| 25       | label model" in out
