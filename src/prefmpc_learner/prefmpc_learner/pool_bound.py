@@ -79,17 +79,10 @@ def greedy_pool_bound(
         """The recipe's fit on pairs ``ids`` labelled ``given``, the rest of the pool as its
         unlabelled pairs (as `ALLoop` fits a pool run)."""
         rest = np.setdiff1d(np.arange(len(pairs)), ids)
-        extra = (
-            {}
-            if al.label_model == "none"
-            else {
-                "profiles": g[ids],
-                "unlabelled": (fT[rest], fS[rest], g[rest]) if rest.size else None,
-            }
-        )
+        unlabelled = (fT[rest], fS[rest], g[rest]) if rest.size else None
         return fit_prefmpc(al, fT[ids], fS[ids], given, problem.A, problem.B,
                            rng=np.random.default_rng([int(seed), step]), posterior=posterior,
-                           **extra)  # fmt: skip
+                           profiles=g[ids], unlabelled=unlabelled)  # fmt: skip
 
     def settling(
         ids: list[int], step: int, x0s: np.ndarray, last: float | None = None
