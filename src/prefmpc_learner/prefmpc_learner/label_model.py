@@ -42,11 +42,10 @@ GRAD_TOL = 1e-10
 def profile(trajs: Sequence[Trajectory], C: np.ndarray) -> np.ndarray:
     """(n, 2N + 1): log(||C x_t||^2 + floor) for t = 0..N, then log(||u_t||^2 + floor) for
     t = 0..N-1: what a person sees on the run's plot, step by step."""
-    x = np.stack([t.x for t in trajs])
+    y = np.stack([t.x for t in trajs]) @ np.asarray(C, dtype=float).T
     u = np.stack([t.u for t in trajs])
-    y2 = np.einsum("nti,ji,jk,ntk->nt", x, C, C, x)
-    u2 = np.einsum("nti,nti->nt", u, u)
-    return np.log(np.concatenate([y2, u2], axis=1) + PROFILE_FLOOR)
+    energy = np.concatenate([np.sum(y * y, axis=2), np.sum(u * u, axis=2)], axis=1)
+    return np.log(energy + PROFILE_FLOOR)
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,10 +82,12 @@ class LabelModel:
         this optimum (exact for the quadratic model of the loss there)."""
         X = np.asarray(g, dtype=float) / self.scale
         p = expit(X @ self.weights)
-        Hc = self.hessian[None] + (p * (1.0 - p))[:, None, None] * X[:, :, None] * X[:, None, :]
+        # (H + a x x')^-1 x = H^-1 x / (1 + a x' H^-1 x) (Sherman-Morrison), a = p (1 - p)
+        Hx = np.linalg.solve(self.hessian, X.T).T
+        direction = Hx / (1.0 + p * (1.0 - p) * np.einsum("ci,ci->c", X, Hx))[:, None]
         score = np.zeros(X.shape[0])
         for label, prob in ((1.0, p), (0.0, 1.0 - p)):
-            step = np.linalg.solve(Hc, ((p - label)[:, None] * X)[:, :, None])[:, :, 0]
+            step = (p - label)[:, None] * direction
             score += prob * label_entropy((self.weights - step) @ X.T).sum(axis=1)
         return score
 
