@@ -10,7 +10,12 @@ DEAF = (
     "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
     "print(1, flush=True); time.sleep(60)"
 )
-POLITE = "import time; print(1, flush=True); time.sleep(60)"  # KeyboardInterrupt ends it
+POLITE = (  # KeyboardInterrupt ends it; its handler set as the nodes' `interrupt_once` sets
+    # theirs, so an ignored SIGINT inherited from the test's parent (a background job of a
+    # script ignores it) does not make it deaf
+    "import signal, time; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "print(1, flush=True); time.sleep(60)"
+)
 
 
 def _started(code: str) -> subprocess.Popen:
