@@ -20,8 +20,9 @@ Documented choices:
 - Paper recipe: each iteration k >= 1 trains twice (random start; warm start from
   theta^{k-1}'s parameters) and keeps the candidate with the smaller MAX settling time on the
   evaluation states; ties go to the smaller mean settling time, then to the warm start.
-  prefmpc recipe: one certified fit (`prefmpc_learner.recipes.fit_prefmpc`); the evaluation
-  states are simulated for the record only.
+  prefmpc recipe: one certified fit (`prefmpc_learner.recipes.fit_prefmpc`; with its label
+  model, of the cost to that model's probabilities on the labelled pairs and the unlabelled
+  pool, which QS then simulates too); the evaluation states are simulated for the record only.
 - Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs
   ("farthest"), uniformly in X0 ("uniform"), or ("uncertain") the (state, opponent) of largest
   expected information gain under the bootstrap posterior among ``qs_x0_candidates`` uniform

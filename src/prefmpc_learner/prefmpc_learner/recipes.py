@@ -179,7 +179,7 @@ def fit_prefmpc(
     ``profiles`` (the labelled pairs' profile differences, `label_model.profile`), and the
     rows fitted below are the labelled pairs and ``unlabelled`` (phi of first runs, phi of
     second runs, profile differences), each with the model's probability as its label; n is
-    then their number.
+    then their number. Without a label model both are ignored.
 
     "scaled" (the default, `scaled_rho`) costs one fit; "cv" fits the whole grid. Measured on
     held-out states (README), the CV log-likelihood picks too large a rho at 20-40 labels: it
