@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from prefmpc_mpc.qp import prediction_matrices
+from prefmpc_mpc.qp import condensed_qp, prediction_matrices
 from prefmpc_mpc.theta import Theta
 
 __all__ = [
@@ -98,14 +98,10 @@ def normalized(
 
 def unconstrained_gain(A: np.ndarray, B: np.ndarray, theta: Theta, horizon: int) -> np.ndarray:
     """K (nu, nx) with u_0^* = K x of the MPC eq:prefMPC without constraints."""
-    nu = B.shape[1]
     N = int(horizon)
     Phi, Gamma = prediction_matrices(A, B, N)
-    Q, R, P = theta.symmetrized()
-    Qbar = scipy.linalg.block_diag(*([Q] * N + [P]))
-    H = Gamma.T @ Qbar @ Gamma + np.kron(np.eye(N), R)
-    F = Gamma.T @ Qbar @ Phi
-    return -np.linalg.solve(0.5 * (H + H.T), F)[:nu]
+    H2, F2 = condensed_qp(Phi, Gamma, theta, N)  # the MPC's own QP data
+    return -np.linalg.solve(H2, F2)[: B.shape[1]]
 
 
 def check_theta(plant: Any, theta: Theta, horizon: int) -> StabilityCheck:
