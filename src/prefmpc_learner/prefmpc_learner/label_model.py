@@ -104,25 +104,31 @@ def _newton(X: np.ndarray, y: np.ndarray, lam: float) -> tuple[np.ndarray, np.nd
     w = np.zeros(X.shape[1])
     eye = np.eye(X.shape[1])
 
-    def loss(v: np.ndarray) -> float:
+    def loss(v: np.ndarray) -> tuple[float, np.ndarray]:
         z = X @ v
-        return float(np.sum(np.logaddexp(0.0, z) - y * z) + 0.5 * lam * v @ v)
+        return float(np.sum(np.logaddexp(0.0, z) - y * z) + 0.5 * lam * v @ v), z
 
+    f0, z = loss(w)
     for _ in range(200):
-        p = expit(X @ w)
+        p = expit(z)
         grad = X.T @ (p - y) + lam * w
         H = (X.T * (p * (1.0 - p))) @ X + lam * eye
         if np.linalg.norm(grad) <= GRAD_TOL:
             return w, H, float(np.linalg.norm(grad))
         step = np.linalg.solve(H, grad)
-        t, f0, slope = 1.0, loss(w), float(grad @ step)
+        t, slope = 1.0, float(grad @ step)
         # Armijo on the loss, unless the predicted decrease is below the loss's rounding: then
         # Newton is in its quadratic phase and the full step is taken
         if slope > 1e-12 * max(1.0, abs(f0)):
-            while loss(w - t * step) > f0 - 0.25 * t * slope and t > 1e-12:
+            f1, z1 = loss(w - t * step)
+            while f1 > f0 - 0.25 * t * slope and t > 1e-12:
                 t *= 0.5
-        w = w - t * step
-    p = expit(X @ w)
+                f1, z1 = loss(w - t * step)
+            w, f0, z = w - t * step, f1, z1
+        else:
+            w = w - step
+            f0, z = loss(w)
+    p = expit(z)
     H = (X.T * (p * (1.0 - p))) @ X + lam * eye
     return w, H, float(np.linalg.norm(X.T @ (p - y) + lam * w))
 
