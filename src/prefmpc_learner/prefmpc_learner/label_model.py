@@ -3,9 +3,10 @@
 sigma_theta must be quadratic in the trajectory to be the MPC's cost, but as a model of which
 of two runs a person prefers it is poor: it sums the states' and inputs' energy over time, so a
 run that settles late but small and one that settles early but large look alike. On the pool's
-held-out pairs of seeds 100-119 (`prefmpc_learner.label_accuracy`, README "Label model"), at 40
-labels it predicts 81% of the oracle's answers with log-loss 0.61; this model, on the logarithm
-of the output's and the input's energy at every step, 85% with log-loss 0.37. The prefmpc
+held-out pairs of seeds 100-119 (`prefmpc_learner.label_accuracy`; README, "Model and method
+choices"), at 40 labels it predicts 81% of the oracle's answers with log-loss 0.61; this
+model, on the logarithm of the output's and the input's energy at every step, 85% with
+log-loss 0.37. The prefmpc
 recipe therefore learns in two steps (`prefmpc_learner.recipes.fit_prefmpc`): this model from
 the labels, then the MPC cost from this model's probabilities on every pair the learner has
 simulated, labelled or not (distillation; a pair it never asked about still carries the
