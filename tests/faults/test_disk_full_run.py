@@ -53,6 +53,14 @@ def _lines(path: Path) -> int:
     return len(path.read_bytes().splitlines()) if path.exists() else 0
 
 
+def _records_states(bag: Path) -> bool:
+    """Whether the bag's flushed part (read as a truncated bag) holds a /plant/state message."""
+    try:
+        return any(m.topic == "/plant/state" for m in read(bag).messages)
+    except Exception:  # a chunk being written: not yet
+        return False
+
+
 def test_the_bag_writer_fails_for_good_and_keeps_what_it_flushed(bag_disk):
     writer = BagWriter(bag_disk / "bag", flush_period=10.0)
     channel = writer.add_topic("/plant/episode", "std_msgs/msg/String")
@@ -95,8 +103,10 @@ def test_a_disk_that_fills_up_mid_run_ends_the_run_at_once(tmp_path, bag_disk, m
     labels, mcap = out / "labels.jsonl", bag / "bag_0.mcap"
     try:
         deadline = time.monotonic() + 240
-        # a run under way: labels given and recorded chunks on the disk
-        while _lines(labels) < 2 or not mcap.exists() or mcap.stat().st_size < 8192:
+        # a run under way: labels given and plant states in the chunks on the disk (in
+        # --processes the recorder may discover /plant/state after its first chunks)
+        while (_lines(labels) < 2 or not mcap.exists() or mcap.stat().st_size < 8192
+               or not _records_states(bag)):  # fmt: skip
             assert run.poll() is None, log.read_text()
             assert time.monotonic() < deadline, "no labels and no bag in 240 s"
             time.sleep(0.05)
