@@ -227,9 +227,9 @@ class ALLoop:
         fS = np.stack([self._feats[self.pairs[i][1]] for i in ids])
         return fT, fS, np.array([self.labels[i] for i in ids])
 
-    def _profile_differences(self, ids: list[int]) -> np.ndarray:
-        return np.stack([self._profiles[self.pairs[i][1]] - self._profiles[self.pairs[i][0]]
-                         for i in ids])  # fmt: skip
+    def _profile_differences(self, pairs: list[tuple[TrajKey, TrajKey]]) -> np.ndarray:
+        """The label model's g = profile(second) - profile(first) of ``pairs``."""
+        return np.stack([self._profiles[b] - self._profiles[a] for a, b in pairs])
 
     @property
     def _needs_posterior(self) -> bool:
@@ -250,10 +250,12 @@ class ALLoop:
                 rest = [i for i in self._pool_ids if i not in self.labels]
                 unlabelled = None
                 if rest:
-                    unlabelled = (np.stack([self._feats[self.pairs[i][0]] for i in rest]),
-                                  np.stack([self._feats[self.pairs[i][1]] for i in rest]),
-                                  self._profile_differences(rest))  # fmt: skip
-                extra = {"profiles": self._profile_differences(sorted(self.labels)),
+                    pairs = [self.pairs[i] for i in rest]
+                    unlabelled = (np.stack([self._feats[a] for a, _ in pairs]),
+                                  np.stack([self._feats[b] for _, b in pairs]),
+                                  self._profile_differences(pairs))  # fmt: skip
+                labelled = [self.pairs[i] for i in sorted(self.labels)]
+                extra = {"profiles": self._profile_differences(labelled),
                          "unlabelled": unlabelled}  # fmt: skip
             fit = fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._posterior_rng,
                               **extra)  # fmt: skip
@@ -324,7 +326,7 @@ class ALLoop:
         model = self._current
         assert model is not None  # the strategies score pairs only after the first fit
         if model.label_model is not None:
-            g = np.stack([self._profiles[b] - self._profiles[a] for a, b in pairs])
+            g = self._profile_differences(pairs)
             if self._needs_posterior:
                 return model.label_model.sample_logits(g, self.config.ensemble,
                                                        self._posterior_rng)  # fmt: skip
@@ -339,7 +341,7 @@ class ALLoop:
             picks = select_random(len(pool_ids), cfg.n_k, self._rng)
         elif cfg.acquisition == "eer" and self._current.label_model is not None:
             score = self._current.label_model.expected_pool_entropy(
-                self._profile_differences(pool_ids)
+                self._profile_differences([self.pairs[i] for i in pool_ids])
             )
             picks = np.argsort(score, kind="stable")[: cfg.n_k]
         elif cfg.acquisition == "eer":
