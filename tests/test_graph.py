@@ -73,6 +73,7 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
         ("qs", {"recipe": "prefmpc", "qs_x0": "farthest"}),
         ("pool", {"label_model": "none"}),
         ("qs", {"label_model": "none"}),
+        ("pool", {"label_model": "profile", "policy": "fit"}),
         ("glisp", {}),
         ("prefbo", {}),
     ],

@@ -22,7 +22,10 @@ Documented choices:
   evaluation states; ties go to the smaller mean settling time, then to the warm start.
   prefmpc recipe: one certified fit (`prefmpc_learner.recipes.fit_prefmpc`; with its label
   model, of the cost to that model's probabilities on the labelled pairs and the unlabelled
-  pool, which QS then simulates too); the evaluation states are simulated for the record only.
+  pool, which QS then simulates too), then with ``policy="search"`` the theta near it that the
+  label model prefers (`prefmpc_learner.policy_search`, on the learner's own model of the
+  plant from the first ``search_states`` pair states, its own stream of the loop's
+  generator); the evaluation states are simulated for the record only.
 - Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs
   ("farthest"), uniformly in X0 ("uniform"), or ("uncertain") the (state, opponent) of largest
   expected information gain under the bootstrap posterior among ``qs_x0_candidates`` uniform
@@ -52,6 +55,7 @@ from prefmpc_learner.loop_io import (
     SimulateRequest,
 )
 from prefmpc_learner.metrics import max_abs_u, settling_time
+from prefmpc_learner.policy_search import refine
 from prefmpc_learner.problem import ALConfig, Problem, TrajKey
 from prefmpc_learner.recipes import Candidate, expected_pool_entropy, fit_paper, fit_prefmpc
 from prefmpc_learner.strategies import (
@@ -70,18 +74,20 @@ __all__ = ["ALLoop"]
 
 POSTERIOR_KEY = 0xB007
 """Spawn key of the bootstrap's stream under the loop's seed sequence."""
+SEARCH_KEY = 0x5EA2C
+"""Spawn key of the policy search's stream under the loop's seed sequence."""
 
 
-def _posterior_stream(rng: np.random.Generator) -> np.random.Generator:
-    """The bootstrap's own generator: a child of ``rng``'s seed sequence at `POSTERIOR_KEY`,
-    built as `SeedSequence.spawn` builds children but without counting one (the sequence may be
-    shared by several loops). Neither ``rng`` nor its sequence changes, so random sampling picks
-    the same pairs whatever the acquisition."""
+def _child_stream(rng: np.random.Generator, key: int) -> np.random.Generator:
+    """A generator of its own: a child of ``rng``'s seed sequence at ``key``, built as
+    `SeedSequence.spawn` builds children but without counting one (the sequence may be shared
+    by several loops). Neither ``rng`` nor its sequence changes, so random sampling picks the
+    same pairs whatever the acquisition and the policy."""
     seq = rng.bit_generator.seed_seq
     if not isinstance(seq, np.random.SeedSequence):
         raise TypeError("the loop's generator needs a seed sequence (np.random.default_rng)")
     child = np.random.SeedSequence(
-        seq.entropy, spawn_key=(*seq.spawn_key, POSTERIOR_KEY), pool_size=seq.pool_size
+        seq.entropy, spawn_key=(*seq.spawn_key, key), pool_size=seq.pool_size
     )
     return np.random.default_rng(child)
 
@@ -113,7 +119,11 @@ class ALLoop:
         self.config = config
         self.name = name or strategy
         self._rng = rng
-        self._posterior_rng = _posterior_stream(rng)
+        self._posterior_rng = _child_stream(rng, POSTERIOR_KEY)
+        self._search_rng = _child_stream(rng, SEARCH_KEY)
+        pair_states = dict.fromkeys(s for pair in (*problem.initial_pairs, *problem.pool_pairs)
+                                    for _, s in pair)  # fmt: skip
+        self._search_x0 = np.stack([problem.states[s] for s in pair_states][: config.search_states])
         self.controllers: dict[str, Theta] = dict(problem.controllers)  # C^k
         self.states: dict[str, np.ndarray] = dict(problem.states)
         self.pairs: list[tuple[TrajKey, TrajKey]] = []
@@ -152,7 +162,7 @@ class ALLoop:
             raise KeyError(f"trajectory {key} was not requested")
         self._trajs[key] = traj
         self._feats[key] = features(traj)
-        if self.config.label_model == "profile":
+        if self.config.label_model != "none":
             self._profiles[key] = profile([traj], self.problem.C)[0]
         self._wanted.discard(key)
         if not self._wanted:
@@ -246,7 +256,7 @@ class ALLoop:
         cfg, problem = self.config, self.problem
         if cfg.recipe == "prefmpc":
             extra: dict = {"posterior": self._needs_posterior}
-            if cfg.label_model == "profile":  # the label model's posterior is its own
+            if cfg.label_model != "none":  # the label model's posterior is its own
                 rest = [i for i in self._pool_ids if i not in self.labels]
                 unlabelled = None
                 if rest:
@@ -259,7 +269,7 @@ class ALLoop:
                          "unlabelled": unlabelled}  # fmt: skip
             fit = fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._posterior_rng,
                               **extra)  # fmt: skip
-            return {"fit": fit}
+            return {"fit": refine(fit, cfg, problem.plant, self._search_x0, self._search_rng)}
         out = {"random": fit_paper(cfg, fT, fS, y, problem.nu, warm=None, rng=self._rng)}
         if self._current is not None:
             out["warm"] = fit_paper(cfg, fT, fS, y, problem.nu, warm=self._current.params,

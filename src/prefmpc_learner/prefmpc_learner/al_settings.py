@@ -52,6 +52,15 @@ DESCRIPTIONS = {
     "none, prefmpc profile), profile (logistic on the runs' log output and input energy per "
     "step) or none (the cost is fitted to the labels)",
     "label_lams": "prefmpc recipe: ridge weights of the label model, chosen from by CV",
+    "policy": "the MPC's theta: auto (the recipe's: search with a label model, else fit), search "
+    "(the theta near the fit whose closed loops the label model likes best) or fit",
+    "search_rounds": "policy search: rounds of the cross-entropy method",
+    "search_population": "policy search: candidates per round",
+    "search_radius": "policy search: largest |log| scale of a Q or R weight against the fit",
+    "search_checked": "policy search: best candidates simulated exactly (with the fit)",
+    "search_states": "policy search: pair states (the first) the closed loops start from",
+    "search_preference": "policy search: a candidate counts only if the label model prefers "
+    "its runs to the fit's with this mean probability",
 }
 FLAGS = {
     "n_controllers": "controllers",

@@ -32,7 +32,13 @@ import numpy as np
 import numpy.typing as npt
 from scipy.special import expit
 
-__all__ = ["DiagonalFit", "diagonal_columns", "diagonal_columns_of_width", "fit_many"]
+__all__ = [
+    "DiagonalFit",
+    "diagonal_columns",
+    "diagonal_columns_of_width",
+    "fit_many",
+    "solve_nonnegative",
+]
 
 ITERATIONS = 100
 """Most projected Newton steps per problem: ~10-20 typically, up to ~60 for separable labels at
@@ -94,7 +100,7 @@ def _gap(d: np.ndarray, g: np.ndarray, rho: np.ndarray) -> np.ndarray:
     return np.sum(np.where(inside, g * g / (4.0 * r), g * d - r * d * d), axis=-1)
 
 
-def _solve(
+def solve_nonnegative(
     G: np.ndarray, y: np.ndarray, S: np.ndarray, rho: np.ndarray, iterations: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Projected Newton for every (weights, rho) row; returns d, F, gap, steps per problem.
@@ -186,7 +192,9 @@ def fit_many(
     if not np.all(rhos > 0.0) or S.shape[1] != n or np.any(S < 0.0):
         raise ValueError("need rho > 0 and (K, n) non-negative weights")
     G = np.ascontiguousarray(G_full[:, cols])
-    d, loss, gap, steps = _solve(G, np.asarray(labels, dtype=float), S, rhos, int(iterations))
+    d, loss, gap, steps = solve_nonnegative(
+        G, np.asarray(labels, dtype=float), S, rhos, int(iterations)
+    )
     out = []
     for k in range(K):
         dq, dr, dp = np.split(d[k], [nx, nx + nu])

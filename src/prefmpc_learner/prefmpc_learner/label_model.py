@@ -18,6 +18,16 @@ from ``lams`` by the K-fold cross-validated log-likelihood of the labels (the pr
 are what the cost fit receives, so their calibration is the criterion). The fit is a damped
 Newton method to a gradient norm of at most ``GRAD_TOL``; strong convexity bounds the distance
 to the unique optimum by |grad| / lam, reported as ``distance_bound``.
+
+The monotone form (``monotone``: prefmpc's default, "monotone" in `ALConfig.label_model`)
+constrains the output weights >= 0: a run that is closer to the target at a step is never
+dispreferred for it. Unconstrained, 15% of the output weights came out negative on seeds
+100-119 (20 and 40 labels, 10% flipped), which the policy search (`policy_search`) can exploit
+by making runs worse at those steps; the constraint costs nothing in accuracy there
+(`label_accuracy --flip 0.1`: 85.3% / 84.6% of the held-out answers at 20 / 40 labels against
+84.8% / 83.9%, log-loss 0.479 / 0.434 against 0.481 / 0.436). It is solved, every CV
+fold and lam at once, by `diagonal_fit`'s projected Newton method (the inputs' free weights
+as differences of two non-negative parts), certified by its strong-convexity gap.
 """
 
 from __future__ import annotations
@@ -28,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
+from prefmpc_learner.diagonal_fit import ITERATIONS, solve_nonnegative
 from prefmpc_learner.strategies import label_entropy
 from prefmpc_learner.trajectory import Trajectory
 
@@ -52,19 +63,15 @@ def profile(trajs: Sequence[Trajectory], C: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class LabelModel:
     """A fitted label model: ``weights`` on the scaled profile differences, their ``scale``,
-    the ridge ``lam`` chosen, its CV log-likelihoods, and the fit's certificate."""
+    the ridge ``lam`` chosen, its CV log-likelihoods, and the fit's certificate
+    ``distance_bound`` >= ||w - w*|| (strong convexity with modulus lam)."""
 
     weights: np.ndarray
     scale: np.ndarray
     lam: float
     hessian: np.ndarray
     cv_loglik: tuple[float, ...]
-    grad_norm: float
-
-    @property
-    def distance_bound(self) -> float:
-        """Upper bound on ||w - w*|| (strong convexity with modulus lam)."""
-        return self.grad_norm / self.lam
+    distance_bound: float
 
     def logit(self, g: np.ndarray) -> np.ndarray:
         """z with P(first preferred) = expit(z), for profile differences ``g`` (m, P)."""
@@ -134,28 +141,65 @@ def _newton(X: np.ndarray, y: np.ndarray, lam: float) -> tuple[np.ndarray, np.nd
     return w, H, float(np.linalg.norm(X.T @ (p - y) + lam * w))
 
 
+def _monotone_fits(
+    X: np.ndarray, y: np.ndarray, masks: np.ndarray, lams: np.ndarray, n_out: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every (training mask, lam) fit of the monotone model in one batched projected Newton
+    call (`diagonal_fit`'s solver): the first ``n_out`` weights >= 0, the others free (each
+    the difference of two non-negative parts; the ridge makes one of them 0 at the optimum, so
+    the penalty is lam/2 ||w||^2). Returns the weights (K, P) and distance bounds (K,)."""
+    G = np.hstack([X, -X[:, n_out:]])
+    n_train = masks.sum(axis=1)
+    rho = lams / (2.0 * n_train)  # the solver's objective is the mean loss + rho ||d||^2
+    d, _, gap, _ = solve_nonnegative(G, y, masks, rho, ITERATIONS)
+    w = d[:, : X.shape[1]].copy()
+    w[:, n_out:] -= d[:, X.shape[1] :]
+    # gap bounds the mean objective's excess; its modulus is 2 rho, and ||dw|| <= sqrt(2) ||dd||
+    return w, np.sqrt(2.0 * np.maximum(gap, 0.0) / rho)
+
+
 def fit_label_model(
-    g: np.ndarray, y: np.ndarray, lams: Sequence[float], folds: np.ndarray
+    g: np.ndarray,
+    y: np.ndarray,
+    lams: Sequence[float],
+    folds: np.ndarray,
+    *,
+    monotone: int = 0,
 ) -> LabelModel:
     """The label model of labels ``y`` (1: first preferred; 0.5: tie) on profile differences
     ``g`` (n, P), ``lam`` by the CV log-likelihood over ``lams`` with fold ``folds[i]`` of
-    label i (ties: the larger lam)."""
+    label i (ties: the larger lam). ``monotone`` > 0: the first that many weights (the
+    outputs' steps) are constrained >= 0, so the model never prefers a run for being farther
+    from the target at some step."""
     g = np.asarray(g, dtype=float)
     y = np.asarray(y, dtype=float)
     scale = np.abs(g).max(axis=0)
     scale = np.where(scale > 0.0, scale, 1.0)
     X = g / scale
     k = int(folds.max()) + 1
+    n_folds = k if k > 1 else 0
+    lam_arr = np.asarray(lams, dtype=float)
+    if monotone:
+        masks = np.array([*(folds != f for f in range(n_folds)), np.ones(y.size, bool)], float)
+        W, dist = _monotone_fits(X, y, np.repeat(masks, lam_arr.size, axis=0),
+                                 np.tile(lam_arr, masks.shape[0]), monotone)  # fmt: skip
     scores = []
-    for lam in lams:
+    for j, lam in enumerate(lams):
         total = 0.0
-        for f in range(k) if k > 1 else ():
+        for f in range(n_folds):
             held = folds == f
-            w, _, _ = _newton(X[~held], y[~held], lam)
+            w = W[f * lam_arr.size + j] if monotone else _newton(X[~held], y[~held], lam)[0]
             z = X[held] @ w
             total += float(np.sum(y[held] * z - np.logaddexp(0.0, z)))
         scores.append(total / y.size)
     rounded = np.round(scores, 12)
     best = max(range(len(lams)), key=lambda j: (rounded[j], lams[j]))
-    w, H, grad_norm = _newton(X, y, float(lams[best]))
-    return LabelModel(w, scale, float(lams[best]), H, tuple(scores), grad_norm)
+    lam = float(lams[best])
+    if monotone:
+        w, distance = W[n_folds * lam_arr.size + best], float(dist[n_folds * lam_arr.size + best])
+        p = expit(X @ w)
+        H = (X.T * (p * (1.0 - p))) @ X + lam * np.eye(X.shape[1])
+    else:
+        w, H, grad_norm = _newton(X, y, lam)
+        distance = grad_norm / lam
+    return LabelModel(w, scale, lam, H, tuple(scores), distance)

@@ -9,8 +9,10 @@ the performance of every outcome but not the answer, as a pool score does not);
 ``labels="expected"`` with the mean of the two weighted by the learner's probability of each
 label (a Bayesian chooser whose belief about the answer is the learner's: the label model's,
 or without one the cost fit's bootstrap ensemble mean, better calibrated than its point fit).
-The learner is the configured prefmpc recipe; the pool pairs not chosen are its unlabelled
-pairs, as in a pool run.
+The learner is the configured prefmpc recipe's distilled fit (the policy search,
+`policy_search`, is not applied: each step scores every candidate by refits, and the bounds
+were measured before the search existed); the pool pairs not chosen are its unlabelled pairs,
+as in a pool run.
 The final MPC
 is scored on the experiment's test states of the same seed, so ``experiment_compare`` pairs it
 with an experiment's runs. Greedy choice is not optimal, so this bounds what a pool score can
@@ -153,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     config = ALConfig(iterations=args.iterations, n_pool=args.pool_size,
-                      label_model=args.label_model)  # fmt: skip
+                      label_model=args.label_model, policy="fit")  # fmt: skip
     plant_name, n_test = "oscillating_masses", 200
     options = {"plant_name": plant_name, "n_test": n_test, "n_select": args.n_select,
                "labels": args.labels, "candidates": args.candidates}  # fmt: skip

@@ -23,6 +23,7 @@ __all__ = [
     "LABEL_MODELS",
     "MATRICES",
     "PENALTIES",
+    "POLICIES",
     "QS_X0",
     "RECIPES",
     "RECIPE_DEFAULTS",
@@ -38,12 +39,18 @@ __all__ = [
 RECIPES = ("paper", "prefmpc")
 ACQUISITIONS = ("ud", "margin", "bald", "eer")
 QS_X0 = ("farthest", "uniform", "uncertain")
-LABEL_MODELS = ("none", "profile")
+LABEL_MODELS = ("none", "profile", "monotone")
+POLICIES = ("fit", "search")
 AUTO = "auto"
 """``acquisition`` / ``qs_x0`` value meaning: the recipe's own (`RECIPE_DEFAULTS`)."""
 RECIPE_DEFAULTS = {
-    "paper": {"label_model": "none", "acquisition": "ud", "qs_x0": "farthest"},
-    "prefmpc": {"label_model": "profile", "acquisition": "eer", "qs_x0": "uncertain"},
+    "paper": {"label_model": "none", "acquisition": "ud", "qs_x0": "farthest", "policy": "fit"},
+    "prefmpc": {
+        "label_model": "monotone",
+        "acquisition": "eer",
+        "qs_x0": "uncertain",
+        "policy": "search",
+    },
 }
 TERMINALS = ("dare", "learned")
 RHO_RULES = ("scaled", "cv")
@@ -80,10 +87,19 @@ class ALConfig:
     ``label_model`` (prefmpc recipe): "profile" (the labels train a model of the answers,
     `prefmpc_learner.label_model`, with its ridge chosen from ``label_lams`` by CV; the cost is
     fitted to that model's probabilities on every simulated pair, labelled or not; the
-    acquisition's probabilities and posterior (a Laplace approximation) are that model's) or
-    "none" (the cost is fitted to the labels, the acquisition asks about the cost fit).
-    ``label_model``, ``acquisition`` and ``qs_x0`` default to "auto", the recipe's own
-    (`RECIPE_DEFAULTS`; prefmpc's measured best, see the README).
+    acquisition's probabilities and posterior (a Laplace approximation) are that model's),
+    "monotone" (the same model with its output weights >= 0: it never prefers a run for being
+    farther from the target at some step) or "none" (the cost is fitted to the labels, the
+    acquisition asks about the cost fit).
+    ``policy`` (label model only): "search" (the MPC gets the theta near the distilled fit whose
+    closed loops from the first ``search_states`` pair states the label model likes best,
+    `prefmpc_learner.policy_search`: ``search_rounds`` x ``search_population`` candidates on a
+    clipped-LQR model, log-scales within ``search_radius``, the ``search_checked`` best and the
+    fit simulated exactly; a candidate counts only if the label model prefers its runs to the
+    fit's with mean probability ``search_preference``) or "fit" (the distilled fit as it is).
+    ``label_model``, ``acquisition``, ``qs_x0`` and ``policy`` default to "auto", the recipe's
+    own (`RECIPE_DEFAULTS`; prefmpc's measured best, see the README); ``policy`` "auto" is
+    "fit" without a label model.
     """
 
     n_controllers: int = 10
@@ -121,13 +137,22 @@ class ALConfig:
     bagging: bool = True
     label_model: str = AUTO
     label_lams: tuple[float, ...] = (0.5, 5.0, 50.0, 500.0)
+    policy: str = AUTO
+    search_rounds: int = 8
+    search_population: int = 16
+    search_radius: float = 4.0
+    search_checked: int = 4
+    search_states: int = 64
+    search_preference: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("label_model", "acquisition", "qs_x0"):
+        for name in ("label_model", "acquisition", "qs_x0", "policy"):
             if getattr(self, name) == AUTO and self.recipe in RECIPE_DEFAULTS:
                 value = RECIPE_DEFAULTS[self.recipe][name]
                 if value == "eer" and self.penalty != "ridge" and self.label_model == "none":
                     value = "margin"  # eer's refit step is the diagonal ridge fit's
+                if name == "policy" and self.label_model == "none":
+                    value = "fit"  # the search's utility is the label model's
                 object.__setattr__(self, name, value)
         choices = {
             "recipe": RECIPES,
@@ -138,6 +163,7 @@ class ALConfig:
             "rho_rule": RHO_RULES,
             "matrices": MATRICES,
             "penalty": PENALTIES,
+            "policy": POLICIES,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -154,6 +180,18 @@ class ALConfig:
             raise ValueError(
                 "eer on the cost fit is implemented for the diagonal ridge fit (penalty='ridge')"
             )
+        if self.policy == "search" and self.label_model == "none":
+            raise ValueError("policy='search' maximizes the label model's utility: it needs "
+                             "a label model (profile or monotone)")  # fmt: skip
+        if (
+            min(self.search_rounds, self.search_checked) < 0
+            or min(self.search_population, self.search_states) < 2
+            or not self.search_radius > 0.0
+        ):
+            raise ValueError("search_rounds, search_checked >= 0, search_population, "
+                             "search_states >= 2 and search_radius > 0 are needed")  # fmt: skip
+        if not 0.5 <= self.search_preference < 1.0:
+            raise ValueError("search_preference must be in [0.5, 1)")
         if self.penalty == "ridge" and self.matrices != "diagonal":
             raise ValueError("the ridge penalty is implemented for diagonal matrices only")
         object.__setattr__(self, "rho_grid", tuple(float(r) for r in self.rho_grid))
@@ -181,7 +219,8 @@ class ALConfig:
 @dataclass(frozen=True, eq=False)
 class Problem:
     """Data shared by every strategy of one seed: C^0, states, D^0, pool, evaluation states,
-    and the plant's matrices (A, B for the stabilizing terminal cost and the check)."""
+    and the plant's matrices (A, B for the stabilizing terminal cost and the check); ``plant``
+    is the learner's model of the plant, on which the policy search predicts closed loops."""
 
     controllers: dict[str, Theta]
     states: dict[str, np.ndarray]
@@ -195,6 +234,7 @@ class Problem:
     x0_max: np.ndarray
     nx: int
     nu: int
+    plant: Any
 
 
 def make_problem(config: ALConfig, plant: Any, rng: np.random.Generator) -> Problem:
@@ -234,6 +274,7 @@ def make_problem(config: ALConfig, plant: Any, rng: np.random.Generator) -> Prob
         x0_max=np.asarray(plant.x0_max, dtype=float),
         nx=int(plant.nx),
         nu=int(plant.nu),
+        plant=plant,
     )
 
 

@@ -13,10 +13,10 @@ candidate is chosen and what the MPC receives:
   MPC gets `stabilizing_theta` of the fit (normalized, Q and R floored, DARE terminal cost).
   The fitted sigma (unnormalized: its scale is the logistic's sharpness) drives the
   acquisition; where it needs a posterior (BALD pool scores, uncertain QS states) a bootstrap
-  ensemble of certified fits at the same rho is it. With ``label_model="profile"`` (prefmpc's
-  default) the labels train `prefmpc_learner.label_model` first, and the cost is fitted to that
+  ensemble of certified fits at the same rho is it. With a label model (prefmpc's default)
+  the labels train `prefmpc_learner.label_model` first, and the cost is fitted to that
   model's probabilities on every simulated pair, labelled or not; the acquisition then asks
-  about the label model.
+  about the label model, and `prefmpc_learner.policy_search` may move the MPC's theta.
 """
 
 from __future__ import annotations
@@ -175,7 +175,7 @@ def fit_prefmpc(
 ) -> Candidate:
     """prefmpc's fit: the certified fit on every label at rho from ``config.rho_rule``.
 
-    With ``config.label_model`` "profile" the labels ``y`` first train the label model on
+    With a ``config.label_model`` ("profile", "monotone") the labels ``y`` first train it on
     ``profiles`` (the labelled pairs' profile differences, `label_model.profile`), and the
     rows fitted below are the labelled pairs and ``unlabelled`` (phi of first runs, phi of
     second runs, profile differences), each with the model's probability as its label; n is
@@ -194,11 +194,13 @@ def fit_prefmpc(
     """
     nu = B.shape[1]
     label_model = None
-    if config.label_model == "profile":
+    if config.label_model != "none":
         if profiles is None:
-            raise ValueError("label_model='profile' needs the labelled pairs' profiles")
+            raise ValueError("a label model needs the labelled pairs' profiles")
+        monotone = config.n_steps + 1 if config.label_model == "monotone" else 0
         label_model = fit_label_model(profiles, y, config.label_lams,
-                                      cv_folds(y.shape[0], config.cv_folds))  # fmt: skip
+                                      cv_folds(y.shape[0], config.cv_folds),
+                                      monotone=monotone)  # fmt: skip
         if unlabelled is not None:
             fT, fS = np.vstack([fT, unlabelled[0]]), np.vstack([fS, unlabelled[1]])
             profiles = np.vstack([profiles, unlabelled[2]])

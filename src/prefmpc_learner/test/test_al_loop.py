@@ -108,7 +108,8 @@ def test_ask_tell_protocol(plant):
 
 PREFMPC = ALConfig(
     **{**SMALL.__dict__, "recipe": "prefmpc", "acquisition": "auto", "qs_x0": "auto",
-       "label_model": "auto", "rho_grid": (1e-3, 1e-1), "ensemble": 4, "qs_x0_candidates": 3}
+       "label_model": "auto", "policy": "auto", "rho_grid": (1e-3, 1e-1), "ensemble": 4,
+       "qs_x0_candidates": 3, "search_rounds": 2, "search_population": 6, "search_states": 8}
 )  # fmt: skip
 
 
@@ -133,12 +134,31 @@ def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
             assert h.fit["label_model_lam"] in config.label_lams
             own = h.iteration if name == "qs" else 0
             assert h.fit["n_rows"] == config.n_initial + config.n_pool + own
+            # the policy search's theta, never below the fit's at its confidence
+            assert h.fit["search_gain"] >= 0.0
+            assert h.fit["search_candidates"] == 1 + 2 * 6
     # label-only: other evaluation states change what is reported, never what is learned
     other = ALConfig(**{**config.__dict__, "n_eval": 5})
     b = run_direct(other, plant)
     for name in a:
         assert [h.theta for h in a[name].history] == [h.theta for h in b[name].history]
         assert [h.pair_ids for h in a[name].history] == [h.pair_ids for h in b[name].history]
+
+
+def test_the_policy_changes_the_theta_not_the_random_picks(plant):
+    cfg = ALConfig(**{**PREFMPC.__dict__, "strategies": ("random", "full")})
+    fit = run_direct(ALConfig(**{**cfg.__dict__, "policy": "fit"}), plant)
+    search = run_direct(cfg, plant)
+    assert [h.pair_ids for h in fit["random"].history] == [
+        h.pair_ids for h in search["random"].history
+    ]
+    assert all("search_gain" not in h.fit for h in fit["random"].history)
+    moved = [h.fit["search_pick"] > 0 for res in search.values() for h in res.history]
+    for res in search.values():  # the thetas differ exactly where the search moved
+        other = fit[res.name].history
+        for h, f in zip(res.history, other, strict=True):
+            assert (h.theta != f.theta) == (h.fit["search_pick"] > 0)
+    assert any(moved)
 
 
 def test_prefmpc_bald_and_uncertain_synthesis(plant):
@@ -154,7 +174,8 @@ def test_prefmpc_bald_and_uncertain_synthesis(plant):
 
 
 def test_without_a_label_model_the_cost_is_fitted_to_the_labels(plant):
-    cfg = ALConfig(**{**PREFMPC.__dict__, "label_model": "none", "strategies": ("pool", "qs")})
+    cfg = ALConfig(**{**PREFMPC.__dict__, "label_model": "none", "policy": "auto",
+                     "strategies": ("pool", "qs")})  # fmt: skip
     a = run_direct(cfg, plant)
     for res in a.values():
         for h in res.history:
@@ -164,8 +185,8 @@ def test_without_a_label_model_the_cost_is_fitted_to_the_labels(plant):
 
 
 def test_prefmpc_defaults_and_the_options_each_fit_supports():
-    defaults = (PREFMPC.label_model, PREFMPC.acquisition, PREFMPC.qs_x0)
-    assert defaults == ("profile", "eer", "uncertain")
+    defaults = (PREFMPC.label_model, PREFMPC.acquisition, PREFMPC.qs_x0, PREFMPC.policy)
+    assert defaults == ("monotone", "eer", "uncertain", "search")
     assert ALConfig(penalty="trace").acquisition == "eer"  # the label model's eer
     # without a label model eer is the cost fit's, which needs the ridge fit
     assert ALConfig(penalty="trace", label_model="none").acquisition == "margin"
@@ -175,7 +196,7 @@ def test_prefmpc_defaults_and_the_options_each_fit_supports():
 
 def test_paper_recipe_rejects_posterior_options():
     for options in ({"acquisition": "bald"}, {"acquisition": "eer"}, {"qs_x0": "uncertain"},
-                    {"label_model": "profile"}):  # fmt: skip
+                    {"label_model": "profile"}, {"label_model": "monotone"}):  # fmt: skip
         with pytest.raises(ValueError, match="prefmpc's fit"):
             ALConfig(recipe="paper", **options)
     with pytest.raises(ValueError, match="recipe"):

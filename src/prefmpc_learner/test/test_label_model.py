@@ -44,7 +44,7 @@ def test_profile_is_the_log_energy_of_outputs_then_inputs():
 def test_fit_is_certified_and_a_function_of_the_labels_alone():
     g, y = _problem(60, 0.1)
     model = fit_label_model(g, y, LAMS, cv_folds(60, 5))
-    assert model.grad_norm <= GRAD_TOL
+    assert model.distance_bound <= GRAD_TOL / model.lam
     assert model.distance_bound <= 1e-9
     # the same labels in another order (other folds too) give the same lam and weights
     order = np.random.default_rng(1).permutation(60)
@@ -114,3 +114,42 @@ def test_newton_reaches_its_tolerance_where_armijo_cannot_see_the_decrease():
         for lam in LAMS[:2]:
             worst = max(worst, _newton(g / np.abs(g).max(axis=0), y, lam)[2])
     assert worst <= GRAD_TOL
+
+
+def test_monotone_model_is_the_constrained_optimum():
+    """Output weights >= 0, the others free: the batched projected Newton reaches the optimum
+    of the same problem solved by L-BFGS-B with bounds, within its certified distance."""
+    from scipy.optimize import minimize
+
+    g, y = _problem(60, 0.2, seed=7)
+    g[:, :4] *= -1.0  # the generator's signs: some output weights want to be negative
+    model = fit_label_model(g, y, LAMS, cv_folds(60, 5), monotone=6)
+    assert model.weights[:6].min() >= 0.0
+    assert model.weights[:4].min() == 0.0
+    assert model.weights[6:].min() < 0.0  # the free weights keep their sign
+    assert model.distance_bound <= 1e-7
+    X = g / model.scale
+
+    def loss(w):
+        z = X @ w
+        grad = X.T @ (expit(z) - y) + model.lam * w
+        return np.sum(np.logaddexp(0.0, z) - y * z) + 0.5 * model.lam * w @ w, grad
+
+    bounds = [(0.0, None)] * 6 + [(None, None)] * 6
+    ref = minimize(loss, np.zeros(12), jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 10000}).x  # fmt: skip
+    np.testing.assert_allclose(model.weights, ref, atol=1e-6)
+    # order-free, as the unconstrained fit
+    order = np.random.default_rng(1).permutation(60)
+    other = fit_label_model(g[order], y[order], LAMS, cv_folds(60, 5)[order], monotone=6)
+    assert other.lam == model.lam
+    np.testing.assert_allclose(other.weights, model.weights, atol=1e-7)
+
+
+def test_monotone_model_equals_the_free_one_where_the_free_one_is_monotone():
+    g, y = _problem(200, 0.0, seed=2)
+    g = g * np.sign(np.random.default_rng(99).normal(size=12) * 2.0)  # every truth weight > 0
+    free = fit_label_model(g, y, (5.0,), cv_folds(200, 5))
+    assert free.weights[:6].min() > 0.0
+    mono = fit_label_model(g, y, (5.0,), cv_folds(200, 5), monotone=6)
+    np.testing.assert_allclose(mono.weights, free.weights, atol=1e-7)

@@ -27,15 +27,16 @@ def test_picks_are_distinct_pool_pairs_and_a_function_of_the_seed():
 
 
 def test_same_problem_labels_and_test_states_as_the_experiment(tmp_path):
-    """With no pick and no bagging, the bound's MPC is the fit on D^0, as an experiment's
-    theta^0 is: the same test settling means the same problem, labels and test states."""
+    """With no pick and no bagging, the bound's MPC is the fit on D^0, as the theta^0 of an
+    experiment with policy "fit" is: the same test settling means the same problem, labels
+    and test states."""
     bound = greedy_pool_bound(1, ALConfig(**SIZES, iterations=0, bagging=False), n_test=10)
     parser = argparse.ArgumentParser()
     experiment_cli.add_arguments(parser)
     args = [
         "--seeds", "1", "--iterations", "0", "--pool-size", "12", "--initial-size", "6",
         "--eval-states", "3", "--test-states", "10", "--controllers", "5",
-        "--recipes", "prefmpc", "--strategies", "random", "--no-bagging",
+        "--recipes", "prefmpc", "--strategies", "random", "--no-bagging", "--policy", "fit",
         "--no-progress", "--out", str(tmp_path),
     ]  # fmt: skip
     assert experiment_cli.main(parser.parse_args(args)) == 0
@@ -80,6 +81,7 @@ def test_label_accuracy_scores_both_models_on_the_held_out_pairs(capsys):
     scores = held_out_scores(0, 9, config)
     assert scores == held_out_scores(0, 9, config)
     assert set(scores) == set(MODELS)
+    assert held_out_scores(0, 9, config, flip=0.4) != scores  # flipped given labels
     for accuracy, loss in scores.values():
         assert 0.0 <= accuracy <= 1.0
         assert loss > 0.0

@@ -1,0 +1,221 @@
+"""The MPC the labels support best: a search of theta on the label model's utility of runs.
+
+The distilled cost (`recipes.fit_prefmpc`) is the quadratic cost that best reproduces the label
+model's probabilities on the pool's pairs, the runs of ten random controllers. That is not the
+same as the cost whose MPC gives the runs the label model likes best: a quadratic sigma is a
+poor model of which of two runs a person prefers (`label_model`), so the cost that fits the
+answers on slow random runs can still be a slow controller. The label model scores a single
+run too, u(T) = -(profile(T) / scale) . w (P(T1 preferred over T2) = expit(u(T1) - u(T2))),
+so the learner can ask it directly which MPC it prefers: this module searches the MPC's theta
+for the largest mean u of its closed loops from the learner's own states, in the learner's
+model of the plant (never the real plant, never an oracle quantity).
+
+The search (cross-entropy method, Rubinstein 1999) scales the fitted Q and R by congruence,
+Q' = S Q S with S = diag(exp(a / 2)) (for diagonal Q: each weight times exp(a_i)), with
+|a_i| <= ``radius``; P is the DARE's of (Q', R') (or S P S for a learned terminal cost). Its
+model of a closed loop is the input-clipped LQR of (Q', R') (the MPC with its DARE terminal
+cost is that LQR wherever its input bounds are inactive), all candidates and states in one
+vectorized rollout, the DAREs by the structure-preserving doubling algorithm (Chu et al.
+2005) in one batch. The ``checked`` candidates the model ranks first, and the fit itself, are
+then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`).
+
+The returned theta is the checked candidate of largest exact mean utility gain over the fit
+(the mean log-odds that a person prefers its run to the fit's from the same state) among
+those whose runs the label model prefers with mean probability at least ``preference``, or
+the fit. Why the threshold: with few or noisy labels (CV then picks a large ridge) the model
+barely prefers anything, and the plain maximum then moves theta far for a gain of a few
+hundredths of a log-odds (measured on seeds 100-119 with 10% flipped labels: the one
+intermediate theta of 2,560 that settled from almost no test state, a gain of 0.01). A lower
+confidence bound on the gain under the label model's Laplace posterior was measured too and
+kept the fit where the fit itself was poor (README).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from scipy.special import expit
+
+from prefmpc_learner.label_model import PROFILE_FLOOR, LabelModel, profile
+from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.recipes import Candidate
+from prefmpc_learner.trajectory import simulate_batch
+from prefmpc_mpc.stability import dare_terminal, normalized
+from prefmpc_mpc.theta import Theta
+
+__all__ = ["SearchSettings", "clipped_lqr_profiles", "refine", "search_theta", "utility"]
+
+SDA_ITERATIONS = 60
+"""Doubling steps at most (quadratic convergence: a dozen suffice for this plant's DAREs)."""
+SDA_TOL = 1e-12
+"""Relative change of the doubling iterate at which a DARE counts as solved."""
+ELITE = 4
+"""The elite of each round is the best 1 / ELITE of its population (at least two)."""
+SD_MIN = 0.1
+"""Smallest spread of the search distribution (in a), so it never collapses onto one point."""
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """``rounds`` x ``population`` candidates on the model, the ``checked`` best simulated
+    exactly with the fit, log-scales within ``radius`` of the fit's, a candidate admissible
+    when the label model prefers its runs to the fit's with mean probability ``preference``."""
+
+    rounds: int
+    population: int
+    radius: float
+    checked: int
+    preference: float
+    n_steps: int
+    horizon: int
+    terminal: str
+
+    @classmethod
+    def of(cls, config: ALConfig) -> SearchSettings:
+        return cls(config.search_rounds, config.search_population, config.search_radius,
+                   config.search_checked, config.search_preference, config.n_steps,
+                   config.horizon, config.terminal)  # fmt: skip
+
+
+def utility(model: LabelModel, profiles: np.ndarray) -> np.ndarray:
+    """u of each run of ``profiles`` (n, 2N + 1): expit(u(T1) - u(T2)) = P(T1 preferred)."""
+    return -(np.asarray(profiles, dtype=float) / model.scale) @ model.weights
+
+
+def _dare_batch(
+    A: np.ndarray, B: np.ndarray, Qs: np.ndarray, Rs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(P (K, nx, nx), solved (K,)) of the DAREs of (A, B, Q_k, R_k) by doubling."""
+    K, nx = Qs.shape[0], A.shape[0]
+    eye = np.eye(nx)
+    Ak = np.broadcast_to(A, (K, nx, nx)).copy()
+    Gk = B @ np.linalg.solve(Rs, np.broadcast_to(B.T, (K, *B.T.shape)))
+    Hk = Qs.copy()
+    solved = np.zeros(K, dtype=bool)
+    for _ in range(SDA_ITERATIONS):
+        W = eye + Gk @ Hk
+        WA = np.linalg.solve(W, Ak)
+        WG = np.linalg.solve(W, Gk)
+        HW = np.swapaxes(np.linalg.solve(np.swapaxes(W, 1, 2), Hk), 1, 2)
+        H_next = Hk + np.swapaxes(Ak, 1, 2) @ HW @ Ak
+        Gk = Gk + Ak @ WG @ np.swapaxes(Ak, 1, 2)
+        Ak = Ak @ WA
+        change = np.abs(H_next - Hk).max(axis=(1, 2))
+        Hk = H_next
+        solved = change <= SDA_TOL * np.abs(Hk).max(axis=(1, 2))
+        if solved.all():
+            break
+    return 0.5 * (Hk + np.swapaxes(Hk, 1, 2)), solved & np.isfinite(Hk).all(axis=(1, 2))
+
+
+def clipped_lqr_profiles(
+    plant: Any, Qs: np.ndarray, Rs: np.ndarray, x0s: np.ndarray, n_steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(profiles (K, S, 2N + 1), ok (K,)): `label_model.profile` of the closed loops
+    u = clip(K_k x) from every row of ``x0s`` (S, nx), K_k the LQR gain of (Q_k, R_k) on
+    ``plant``; ok False where the DARE was not solved (those profiles are meaningless)."""
+    A, B, C = (np.asarray(getattr(plant, m), dtype=float) for m in ("A", "B", "C"))
+    u_lo, u_hi = (np.asarray(getattr(plant, m), dtype=float) for m in ("u_min", "u_max"))
+    P, ok = _dare_batch(A, B, Qs, Rs)
+    BtP = B.T @ P
+    gain = -np.linalg.solve(Rs + BtP @ B, BtP @ A)  # (K, nu, nx)
+    gain[~ok] = 0.0
+    X = np.broadcast_to(np.asarray(x0s, dtype=float), (Qs.shape[0], *np.shape(x0s))).copy()
+    n_y = np.empty((*X.shape[:2], n_steps + 1))
+    n_u = np.empty((*X.shape[:2], n_steps))
+    for t in range(n_steps):
+        Y = X @ C.T
+        n_y[:, :, t] = np.einsum("ksi,ksi->ks", Y, Y)
+        U = np.clip(X @ np.swapaxes(gain, 1, 2), u_lo, u_hi)
+        n_u[:, :, t] = np.einsum("ksi,ksi->ks", U, U)
+        X = X @ A.T + U @ B.T
+    Y = X @ C.T
+    n_y[:, :, n_steps] = np.einsum("ksi,ksi->ks", Y, Y)
+    return np.log(np.concatenate([n_y, n_u], axis=2) + PROFILE_FLOOR), ok
+
+
+def _scaled(theta: Theta, a: np.ndarray, plant: Any, terminal: str) -> Theta:
+    """theta with Q, R scaled by congruence with diag(exp(a / 2)), normalized, P from the DARE
+    (or scaled likewise for a learned terminal cost)."""
+    nx = theta.Q.shape[0]
+    sx, su = np.exp(0.5 * a[:nx]), np.exp(0.5 * a[nx:])
+    mats = normalized(sx[:, None] * theta.Q * sx, su[:, None] * theta.R * su,
+                      sx[:, None] * theta.P * sx)  # fmt: skip
+    assert mats is not None  # a positive definite theta scaled by exp(a) stays so
+    Q, R, P = mats
+    if terminal == "dare":
+        P = dare_terminal(np.asarray(plant.A, float), np.asarray(plant.B, float), Q, R)
+    return Theta(Q=Q, R=R, P=P)
+
+
+def search_theta(
+    theta: Theta,
+    model: LabelModel,
+    plant: Any,
+    x0s: np.ndarray,
+    settings: SearchSettings,
+    rng: np.random.Generator,
+) -> tuple[Theta, dict[str, Any]]:
+    """The theta of largest exact mean utility gain over ``theta`` among ``theta`` (gain 0)
+    and the search's best checked candidates whose runs the label model prefers to the fit's
+    with mean probability at least ``settings.preference`` (see the module docstring), and
+    what to report."""
+    nx, nu = theta.Q.shape[0], theta.R.shape[0]
+    dim, C = nx + nu, np.asarray(plant.C, dtype=float)
+    pop, elite = settings.population, max(2, settings.population // ELITE)
+    mu, sd = np.zeros(dim), np.full(dim, settings.radius / 4.0)
+    Q0, R0 = theta.Q, theta.R
+
+    def model_utility(a: np.ndarray) -> np.ndarray:
+        sx, su = np.exp(0.5 * a[:, :nx]), np.exp(0.5 * a[:, nx:])
+        Qs = sx[:, :, None] * Q0[None] * sx[:, None, :]
+        Rs = su[:, :, None] * R0[None] * su[:, None, :]
+        prof, ok = clipped_lqr_profiles(plant, Qs, Rs, x0s, settings.n_steps)
+        u = utility(model, prof.reshape(-1, prof.shape[2])).reshape(prof.shape[:2]).mean(axis=1)
+        return np.where(ok, u, -np.inf)
+
+    tried, scores = [np.zeros((1, dim))], [model_utility(np.zeros((1, dim)))]
+    for _ in range(settings.rounds):
+        a = np.clip(mu + sd * rng.standard_normal((pop, dim)), -settings.radius, settings.radius)
+        u = model_utility(a)
+        tried.append(a)
+        scores.append(u)
+        best = a[np.argsort(-u, kind="stable")[:elite]]
+        mu, sd = best.mean(axis=0), np.maximum(best.std(axis=0), SD_MIN)
+    a_all, u_all = np.vstack(tried), np.concatenate(scores)
+    order = [0, *[int(i) for i in np.argsort(-u_all[1:], kind="stable")[: settings.checked] + 1]]
+    thetas, per_state = [], []
+    for i in order:
+        th = theta if i == 0 else _scaled(theta, a_all[i], plant, settings.terminal)
+        runs = simulate_batch(plant, th, x0s, settings.n_steps, horizon=settings.horizon)
+        thetas.append(th)
+        per_state.append(utility(model, profile(runs.trajectories, C)))
+    diff = np.stack(per_state) - per_state[0]  # log-odds of each run against the fit's
+    gain, preference = diff.mean(axis=1), expit(diff).mean(axis=1)
+    admissible = np.where(preference >= settings.preference, gain, -np.inf)
+    admissible[0] = 0.0
+    pick = int(np.argmax(admissible))  # the first maximum: the fit on ties
+    return thetas[pick], {
+        "search_gain": float(gain[pick]),
+        "search_preference": float(preference[pick]),
+        "search_best_preference": float(preference[1:].max(initial=0.5)),
+        "search_candidates": int(a_all.shape[0]),
+        "search_pick": pick,
+        "search_max_log_scale": float(np.abs(a_all[order[pick]]).max()),
+    }
+
+
+def refine(
+    candidate: Candidate, config: ALConfig, plant: Any, x0s: np.ndarray, rng: np.random.Generator
+) -> Candidate:
+    """``candidate`` with the theta of ``config.policy``: the search's (its report added to the
+    fit's) for "search", unchanged for "fit"."""
+    if config.policy != "search":
+        return candidate
+    if candidate.label_model is None:
+        raise ValueError("policy='search' needs a candidate with a label model")
+    theta, report = search_theta(candidate.theta, candidate.label_model, plant, x0s,
+                                 SearchSettings.of(config), rng)  # fmt: skip
+    return replace(candidate, theta=theta, fit={**candidate.fit, **report})

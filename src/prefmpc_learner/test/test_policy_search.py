@@ -1,0 +1,121 @@
+"""Tests of prefmpc_learner.policy_search: the batched DARE, the clipped-LQR model against the
+exact MPC, and a search that never returns a theta the label model likes less than the fit."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from prefmpc_learner.label_model import LabelModel, profile
+from prefmpc_learner.policy_search import (
+    SearchSettings,
+    _dare_batch,
+    clipped_lqr_profiles,
+    search_theta,
+    utility,
+)
+from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.trajectory import simulate_batch
+from prefmpc_mpc.stability import check_theta, stabilizing_theta
+from prefmpc_plant.model import plant_by_name
+
+PLANT = plant_by_name("oscillating_masses")
+N = 30
+
+
+def _settings(**kw) -> SearchSettings:
+    base = dict(rounds=3, population=8, radius=4.0, checked=2, preference=0.6, n_steps=N,
+                horizon=N, terminal="dare")  # fmt: skip
+    return SearchSettings(**{**base, **kw})
+
+
+def _model(strength: float = 1.0) -> LabelModel:
+    """A label model that prefers small outputs, late ones most, and mildly small inputs;
+    ``strength`` scales its weights (how sharply it prefers)."""
+    w = np.concatenate([np.linspace(0.1, 1.0, N + 1), np.full(N, 0.05)])
+    w = strength * w * (1.0 + 0.1 * np.random.default_rng(0).random(w.size))
+    return LabelModel(w, np.ones(w.size), 1.0, np.eye(w.size), (0.0,), 0.0)
+
+
+def _theta(q: float = 1.0, r: float = 1.0):
+    return stabilizing_theta(PLANT.A, PLANT.B, q * np.eye(6), r * np.eye(2), np.zeros((6, 6)))
+
+
+def _x0s(n: int, scale: float = 1.0) -> np.ndarray:
+    return scale * PLANT.sample_x0(np.random.default_rng(3), n)
+
+
+def test_batched_dare_is_scipys():
+    rng = np.random.default_rng(0)
+    Qs = np.stack([np.diag(10.0 ** rng.uniform(-2, 2, 6)) for _ in range(5)])
+    Rs = np.stack([np.diag(10.0 ** rng.uniform(-2, 2, 2)) for _ in range(5)])
+    P, ok = _dare_batch(PLANT.A, PLANT.B, Qs, Rs)
+    assert ok.all()
+    for k in range(5):
+        ref = scipy.linalg.solve_discrete_are(PLANT.A, PLANT.B, Qs[k], Rs[k])
+        np.testing.assert_allclose(P[k], ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+
+
+def test_the_model_is_the_mpc_where_the_inputs_are_free():
+    # small states: no input bound is active, the MPC with its DARE terminal cost is the LQR
+    theta = _theta(q=3.0, r=0.5)
+    x0s = _x0s(6, scale=0.05)
+    exact = simulate_batch(PLANT, theta, x0s, N, horizon=N).trajectories
+    assert max(np.abs(t.u).max() for t in exact) < float(PLANT.u_max[0])
+    model, ok = clipped_lqr_profiles(PLANT, theta.Q[None], theta.R[None], x0s, N)
+    assert ok.all()
+    np.testing.assert_allclose(model[0], profile(exact, PLANT.C), atol=1e-6)
+
+
+def test_the_model_tracks_the_mpc_where_inputs_saturate():
+    theta = _theta(q=1.0, r=1e-3)
+    x0s = _x0s(40)
+    exact = utility(_model(), profile(simulate_batch(PLANT, theta, x0s, N, horizon=N)
+                                      .trajectories, PLANT.C))  # fmt: skip
+    model, _ = clipped_lqr_profiles(PLANT, theta.Q[None], theta.R[None], x0s, N)
+    approx = utility(_model(), model[0])
+    assert abs(approx.mean() - exact.mean()) < 0.05 * abs(exact.mean())
+
+
+def test_search_improves_on_the_fit_and_is_a_function_of_its_inputs():
+    theta, model, x0s = _theta(q=1.0, r=10.0), _model(), _x0s(24)
+    got, report = search_theta(theta, model, PLANT, x0s, _settings(), np.random.default_rng(5))
+    again, _ = search_theta(theta, model, PLANT, x0s, _settings(), np.random.default_rng(5))
+    assert got == again
+    assert report["search_gain"] > 0.0
+    assert report["search_preference"] >= 0.6
+    assert report["search_pick"] > 0
+    assert report["search_max_log_scale"] <= 4.0
+    exact = [utility(model, profile(simulate_batch(PLANT, th, x0s, N, horizon=N).trajectories,
+                                    PLANT.C)).mean() for th in (got, theta)]  # fmt: skip
+    assert exact[0] - exact[1] == pytest.approx(report["search_gain"], rel=1e-9)
+    assert check_theta(PLANT, got, N).stable
+    np.testing.assert_allclose(np.trace(got.Q) + np.trace(got.R), 8.0)  # normalized
+
+
+def test_search_keeps_the_fit_when_nothing_is_checked_or_nothing_is_better():
+    theta, model, x0s = _theta(), _model(), _x0s(12)
+    kept, report = search_theta(theta, model, PLANT, x0s, _settings(checked=0),
+                                np.random.default_rng(0))  # fmt: skip
+    assert kept is theta
+    assert report["search_pick"] == 0
+    # a label model that barely prefers anything: its best candidate is not preferred enough
+    vague = _model(strength=1e-3)
+    kept, report = search_theta(_theta(r=10.0), vague, PLANT, x0s, _settings(),
+                                np.random.default_rng(0))  # fmt: skip
+    assert report["search_pick"] == 0
+    assert report["search_gain"] == 0.0
+    assert 0.5 < report["search_best_preference"] < 0.6
+    # the same search under the sharper model moves: the threshold is what held it back
+    _, report = search_theta(_theta(r=10.0), model, PLANT, x0s, _settings(),
+                             np.random.default_rng(0))  # fmt: skip
+    assert report["search_pick"] > 0
+
+
+def test_config_policy_follows_the_label_model():
+    assert ALConfig().policy == "search"
+    assert ALConfig(label_model="none").policy == "fit"
+    assert ALConfig(recipe="paper").policy == "fit"
+    with pytest.raises(ValueError, match="a label model"):
+        ALConfig(label_model="none", policy="search")
+    with pytest.raises(ValueError, match="search_population"):
+        ALConfig(search_population=1)
