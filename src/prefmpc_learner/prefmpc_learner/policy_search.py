@@ -32,6 +32,7 @@ kept the fit where the fit itself was poor (README).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -45,7 +46,15 @@ from prefmpc_learner.trajectory import simulate_batch
 from prefmpc_mpc.stability import dare_terminal, normalized
 from prefmpc_mpc.theta import Theta
 
-__all__ = ["SearchSettings", "clipped_lqr_profiles", "refine", "search_theta", "utility"]
+__all__ = [
+    "SearchSettings",
+    "clipped_lqr_profiles",
+    "cross_entropy",
+    "refine",
+    "scaled_theta",
+    "search_theta",
+    "utility",
+]
 
 SDA_ITERATIONS = 60
 """Doubling steps at most (quadratic convergence: a dozen suffice for this plant's DAREs)."""
@@ -136,7 +145,7 @@ def clipped_lqr_profiles(
     return np.log(np.concatenate([n_y, n_u], axis=2) + PROFILE_FLOOR), ok
 
 
-def _scaled(theta: Theta, a: np.ndarray, plant: Any, terminal: str) -> Theta:
+def scaled_theta(theta: Theta, a: np.ndarray, plant: Any, terminal: str) -> Theta:
     """theta with Q, R scaled by congruence with diag(exp(a / 2)), normalized, P from the DARE
     (or scaled likewise for a learned terminal cost)."""
     nx = theta.Q.shape[0]
@@ -148,6 +157,28 @@ def _scaled(theta: Theta, a: np.ndarray, plant: Any, terminal: str) -> Theta:
     if terminal == "dare":
         P = dare_terminal(np.asarray(plant.A, float), np.asarray(plant.B, float), Q, R)
     return Theta(Q=Q, R=R, P=P)
+
+
+def cross_entropy(
+    score: Callable[[np.ndarray], np.ndarray],
+    dim: int,
+    settings: SearchSettings,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every log-scale vector a the cross-entropy method tried (the origin first, then
+    ``settings.rounds`` x ``settings.population`` within ``settings.radius``) and its
+    ``score`` (a batch (K, dim) to (K,), larger is better)."""
+    pop, elite = settings.population, max(2, settings.population // ELITE)
+    mu, sd = np.zeros(dim), np.full(dim, settings.radius / 4.0)
+    tried, scores = [np.zeros((1, dim))], [score(np.zeros((1, dim)))]
+    for _ in range(settings.rounds):
+        a = np.clip(mu + sd * rng.standard_normal((pop, dim)), -settings.radius, settings.radius)
+        u = score(a)
+        tried.append(a)
+        scores.append(u)
+        best = a[np.argsort(-u, kind="stable")[:elite]]
+        mu, sd = best.mean(axis=0), np.maximum(best.std(axis=0), SD_MIN)
+    return np.vstack(tried), np.concatenate(scores)
 
 
 def search_theta(
@@ -163,9 +194,7 @@ def search_theta(
     with mean probability at least ``settings.preference`` (see the module docstring), and
     what to report."""
     nx, nu = theta.Q.shape[0], theta.R.shape[0]
-    dim, C = nx + nu, np.asarray(plant.C, dtype=float)
-    pop, elite = settings.population, max(2, settings.population // ELITE)
-    mu, sd = np.zeros(dim), np.full(dim, settings.radius / 4.0)
+    C = np.asarray(plant.C, dtype=float)
     Q0, R0 = theta.Q, theta.R
 
     def model_utility(a: np.ndarray) -> np.ndarray:
@@ -176,19 +205,11 @@ def search_theta(
         u = utility(model, prof.reshape(-1, prof.shape[2])).reshape(prof.shape[:2]).mean(axis=1)
         return np.where(ok, u, -np.inf)
 
-    tried, scores = [np.zeros((1, dim))], [model_utility(np.zeros((1, dim)))]
-    for _ in range(settings.rounds):
-        a = np.clip(mu + sd * rng.standard_normal((pop, dim)), -settings.radius, settings.radius)
-        u = model_utility(a)
-        tried.append(a)
-        scores.append(u)
-        best = a[np.argsort(-u, kind="stable")[:elite]]
-        mu, sd = best.mean(axis=0), np.maximum(best.std(axis=0), SD_MIN)
-    a_all, u_all = np.vstack(tried), np.concatenate(scores)
+    a_all, u_all = cross_entropy(model_utility, nx + nu, settings, rng)
     order = [0, *[int(i) for i in np.argsort(-u_all[1:], kind="stable")[: settings.checked] + 1]]
     thetas, per_state = [], []
     for i in order:
-        th = theta if i == 0 else _scaled(theta, a_all[i], plant, settings.terminal)
+        th = theta if i == 0 else scaled_theta(theta, a_all[i], plant, settings.terminal)
         runs = simulate_batch(plant, th, x0s, settings.n_steps, horizon=settings.horizon)
         thetas.append(th)
         per_state.append(utility(model, profile(runs.trajectories, C)))

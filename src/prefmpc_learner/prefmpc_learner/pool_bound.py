@@ -26,23 +26,17 @@ reach in practice, not in theory.
 from __future__ import annotations
 
 import argparse
-import json
-import multiprocessing
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
-from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.special import expit
-from threadpoolctl import threadpool_limits
 
-from prefmpc_learner import _procenv
 from prefmpc_learner.experiment_config import parse_seeds
 from prefmpc_learner.metrics import settling_time
 from prefmpc_learner.oracle_pool import oracle_pool
+from prefmpc_learner.oracle_study import run_study
 from prefmpc_learner.problem import LABEL_MODELS, ALConfig
 from prefmpc_learner.recipes import fit_prefmpc
 from prefmpc_learner.trajectory import simulate_batch
@@ -135,12 +129,6 @@ def greedy_pool_bound(
     }
 
 
-def _task(config: ALConfig, options: dict[str, Any], seed: int) -> dict:
-    """Worker body: one seed on one BLAS thread, as the experiment's workers run theirs."""
-    with threadpool_limits(1):
-        return greedy_pool_bound(seed, config, **options)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m prefmpc_learner.pool_bound",
                                      description=__doc__.splitlines()[0])  # fmt: skip
@@ -156,23 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     config = ALConfig(iterations=args.iterations, n_pool=args.pool_size,
                       label_model=args.label_model, policy="fit")  # fmt: skip
-    plant_name, n_test = "oscillating_masses", 200
-    options = {"plant_name": plant_name, "n_test": n_test, "n_select": args.n_select,
+    options = {"plant_name": "oscillating_masses", "n_test": 200, "n_select": args.n_select,
                "labels": args.labels, "candidates": args.candidates}  # fmt: skip
-    work = partial(_task, config, options)
-    context = multiprocessing.get_context("spawn")  # JAX is not fork-safe
-    with ProcessPoolExecutor(args.jobs, mp_context=context, initializer=_procenv.init_worker,
-                             initargs=(None,)) as pool:  # fmt: skip
-        results = dict(zip(args.seeds, pool.map(work, args.seeds), strict=True))
-    doc = {
-        "config": {"plant": plant_name, **options, "al": asdict(config)},
-        "seeds": {str(s): {"strategies": {RUN: r}} for s, r in results.items()},
-    }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps(doc, indent=1))
-    means = [r["final"]["test"]["mean_settling"] for r in results.values()]
-    print(f"wrote {args.out / 'results.json'}: {RUN} test mean settling {np.mean(means):.2f} "
-          f"over {len(means)} seeds")  # fmt: skip
+    run_study(greedy_pool_bound, RUN, args.seeds, config, options, args.jobs, args.out)
     return 0
 
 

@@ -1,5 +1,6 @@
 """Tests of the studies on an oracle-labelled pool: prefmpc_learner.pool_bound (the greedy
-oracle bound of pool-based AL) and prefmpc_learner.label_accuracy."""
+oracle bound of pool-based AL), prefmpc_learner.search_ceiling (the policy search guided by
+the oracle) and prefmpc_learner.label_accuracy."""
 
 import argparse
 import json
@@ -12,6 +13,9 @@ from prefmpc_learner.label_accuracy import MODELS, held_out_scores
 from prefmpc_learner.label_accuracy import main as label_accuracy_main
 from prefmpc_learner.pool_bound import RUN, greedy_pool_bound, main
 from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.search_ceiling import RUN as CEILING_RUN
+from prefmpc_learner.search_ceiling import main as ceiling_main
+from prefmpc_learner.search_ceiling import search_ceiling
 
 SIZES = {"n_controllers": 5, "n_initial": 6, "n_pool": 12, "n_eval": 3}
 
@@ -94,3 +98,26 @@ def test_label_accuracy_prints_a_row_per_model_and_label_count(capsys):
     out = capsys.readouterr().out
     assert "| 25       | cost fit" in out
     assert "| 25       | label model" in out
+
+
+def test_the_search_ceiling_never_selects_worse_than_its_start_and_is_deterministic():
+    config = ALConfig(**SIZES, policy="fit", search_rounds=2, search_population=4)
+    a = search_ceiling(0, config, n_test=10, n_select=6)
+    assert a == search_ceiling(0, config, n_test=10, n_select=6)
+    assert a["candidates"] == 1 + 2 * 4
+    assert a["final"]["test"]["unsettled"] == 0
+    # the start is the search's first candidate: it is scored on the same states
+    start_only = search_ceiling(0, ALConfig(**SIZES, policy="fit", search_rounds=0), n_test=10,
+                                n_select=6)  # fmt: skip
+    assert start_only["final"] == start_only["start"]
+    assert a["select_mean_settling"] <= start_only["select_mean_settling"]
+
+
+def test_the_search_ceiling_command_writes_an_experiment_compare_document(tmp_path):
+    out = tmp_path / "ceiling"
+    assert ceiling_main(["--seeds", "0", "--rounds", "1", "--population", "4",
+                         "--n-select", "4", "--out", str(out)]) == 0  # fmt: skip
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["config"]["al"]["search_population"] == 4
+    same = paired_difference(doc, CEILING_RUN, doc, CEILING_RUN)["mean_settling"]
+    assert same["mean"] == 0.0
