@@ -269,7 +269,9 @@ class ALLoop:
                          "unlabelled": unlabelled}  # fmt: skip
             fit = fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._posterior_rng,
                               **extra)  # fmt: skip
-            return {"fit": refine(fit, cfg, problem.plant, self._search_x0, self._search_rng)}
+            incumbent = None if self._current is None else self._current.theta
+            return {"fit": refine(fit, cfg, problem.plant, self._search_x0, self._search_rng,
+                                  incumbent)}  # fmt: skip
         out = {"random": fit_paper(cfg, fT, fS, y, problem.nu, warm=None, rng=self._rng)}
         if self._current is not None:
             out["warm"] = fit_paper(cfg, fT, fS, y, problem.nu, warm=self._current.params,

@@ -19,15 +19,20 @@ vectorized rollout, the DAREs by the structure-preserving doubling algorithm (Ch
 2005) in one batch. The ``checked`` candidates the model ranks first, and the fit itself, are
 then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`).
 
-The returned theta is the checked candidate of largest exact mean utility gain over the fit
-(the mean log-odds that a person prefers its run to the fit's from the same state) among
-those whose runs the label model prefers with mean probability at least ``preference``, or
-the fit. Why the threshold: with few or noisy labels (CV then picks a large ridge) the model
-barely prefers anything, and the plain maximum then moves theta far for a gain of a few
-hundredths of a log-odds (measured on seeds 100-119 with 10% flipped labels: the one
-intermediate theta of 2,560 that settled from almost no test state, a gain of 0.01). A lower
-confidence bound on the gain under the label model's Laplace posterior was measured too and
-kept the fit where the fit itself was poor (README).
+The returned theta is the candidate of largest exact mean utility gain over the fit (the mean
+log-odds that a person prefers its run to the fit's from the same state) among those whose
+runs the label model prefers with mean probability at least ``preference``, or the fit. The
+default 0.5 only asks that the model prefer the candidate's runs as often as not; demanding
+more (0.6, 0.7), or a lower confidence bound on the gain under the label model's Laplace
+posterior, keeps the fit where a vague model (few or noisy labels, a large ridge) barely
+prefers anything, and measured worse on seeds 100-119 (README): where the fit is poor, even a
+weakly preferred move is usually a better MPC.
+
+The candidates are the checked ones and the incumbent, the theta the learner published last:
+judged by the current label model like any other, it stays while no new theta is preferred to
+it, so an answer (a flipped one, say) that moves the fit moves the MPC only if the model,
+knowing that answer, prefers the move. Measured on seeds 100-119 (README), keeping it lowered
+the test settling of the 40-label strategies and removed most slow intermediate thetas.
 """
 
 from __future__ import annotations
@@ -188,11 +193,12 @@ def search_theta(
     x0s: np.ndarray,
     settings: SearchSettings,
     rng: np.random.Generator,
+    incumbent: Theta | None = None,
 ) -> tuple[Theta, dict[str, Any]]:
-    """The theta of largest exact mean utility gain over ``theta`` among ``theta`` (gain 0)
-    and the search's best checked candidates whose runs the label model prefers to the fit's
-    with mean probability at least ``settings.preference`` (see the module docstring), and
-    what to report."""
+    """The theta of largest exact mean utility gain over ``theta`` among ``theta`` (gain 0),
+    the search's best checked candidates and ``incumbent`` whose runs the label model prefers
+    to the fit's with mean probability at least ``settings.preference`` (see the module
+    docstring), and what to report."""
     nx, nu = theta.Q.shape[0], theta.R.shape[0]
     C = np.asarray(plant.C, dtype=float)
     Q0, R0 = theta.Q, theta.R
@@ -207,36 +213,45 @@ def search_theta(
 
     a_all, u_all = cross_entropy(model_utility, nx + nu, settings, rng)
     order = [0, *[int(i) for i in np.argsort(-u_all[1:], kind="stable")[: settings.checked] + 1]]
-    thetas, per_state = [], []
-    for i in order:
-        th = theta if i == 0 else scaled_theta(theta, a_all[i], plant, settings.terminal)
+    thetas = [theta if i == 0 else scaled_theta(theta, a_all[i], plant, settings.terminal)
+              for i in order]  # fmt: skip
+    if incumbent is not None:
+        thetas.append(incumbent)
+    per_state = []
+    for th in thetas:
         runs = simulate_batch(plant, th, x0s, settings.n_steps, horizon=settings.horizon)
-        thetas.append(th)
         per_state.append(utility(model, profile(runs.trajectories, C)))
     diff = np.stack(per_state) - per_state[0]  # log-odds of each run against the fit's
     gain, preference = diff.mean(axis=1), expit(diff).mean(axis=1)
     admissible = np.where(preference >= settings.preference, gain, -np.inf)
     admissible[0] = 0.0
     pick = int(np.argmax(admissible))  # the first maximum: the fit on ties
+    searched = pick < len(order)
     return thetas[pick], {
         "search_gain": float(gain[pick]),
         "search_preference": float(preference[pick]),
-        "search_best_preference": float(preference[1:].max(initial=0.5)),
+        "search_best_preference": float(preference[1 : len(order)].max(initial=0.5)),
         "search_candidates": int(a_all.shape[0]),
         "search_pick": pick,
-        "search_max_log_scale": float(np.abs(a_all[order[pick]]).max()),
+        "search_max_log_scale": float(np.abs(a_all[order[pick]]).max()) if searched else 0.0,
+        "search_kept_incumbent": not searched,
     }
 
 
 def refine(
-    candidate: Candidate, config: ALConfig, plant: Any, x0s: np.ndarray, rng: np.random.Generator
+    candidate: Candidate,
+    config: ALConfig,
+    plant: Any,
+    x0s: np.ndarray,
+    rng: np.random.Generator,
+    incumbent: Theta | None = None,
 ) -> Candidate:
     """``candidate`` with the theta of ``config.policy``: the search's (its report added to the
-    fit's) for "search", unchanged for "fit"."""
+    fit's; ``incumbent`` the theta published last, if any) for "search", unchanged for "fit"."""
     if config.policy != "search":
         return candidate
     if candidate.label_model is None:
         raise ValueError("policy='search' needs a candidate with a label model")
     theta, report = search_theta(candidate.theta, candidate.label_model, plant, x0s,
-                                 SearchSettings.of(config), rng)  # fmt: skip
+                                 SearchSettings.of(config), rng, incumbent)  # fmt: skip
     return replace(candidate, theta=theta, fit={**candidate.fit, **report})

@@ -1,5 +1,6 @@
 """Tests of prefmpc_learner.policy_search: the batched DARE, the clipped-LQR model against the
-exact MPC, and a search that never returns a theta the label model likes less than the fit."""
+exact MPC, and a search that never returns a theta the label model likes less than the fit or
+the incumbent."""
 
 import numpy as np
 import pytest
@@ -109,6 +110,24 @@ def test_search_keeps_the_fit_when_nothing_is_checked_or_nothing_is_better():
     _, report = search_theta(_theta(r=10.0), model, PLANT, x0s, _settings(),
                              np.random.default_rng(0))  # fmt: skip
     assert report["search_pick"] > 0
+
+
+def test_the_incumbent_stays_while_the_model_prefers_it():
+    model, x0s = _model(), _x0s(12)
+    slow, good = _theta(q=1.0, r=10.0), _theta(q=3.0, r=0.05)
+    narrow = _settings(radius=0.05)  # the search cannot get far from the slow fit
+    kept, report = search_theta(slow, model, PLANT, x0s, narrow, np.random.default_rng(0),
+                                incumbent=good)  # fmt: skip
+    assert kept is good
+    assert report["search_kept_incumbent"]
+    assert report["search_pick"] == narrow.checked + 1
+    assert report["search_gain"] > 0.0
+    assert report["search_max_log_scale"] == 0.0
+    # an incumbent the model likes less than the fit is dropped
+    dropped, report = search_theta(good, model, PLANT, x0s, narrow, np.random.default_rng(0),
+                                   incumbent=slow)  # fmt: skip
+    assert dropped is not slow
+    assert not report["search_kept_incumbent"]
 
 
 def test_config_policy_follows_the_label_model():
