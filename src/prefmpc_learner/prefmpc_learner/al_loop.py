@@ -22,10 +22,10 @@ Documented choices:
   evaluation states; ties go to the smaller mean settling time, then to the warm start.
   prefmpc recipe: one certified fit (`prefmpc_learner.recipes.fit_prefmpc`; with its label
   model, of the cost to that model's probabilities on the labelled pairs and the unlabelled
-  pool, which QS then simulates too), then with ``policy="search"`` the theta near it that the
-  label model prefers (`prefmpc_learner.policy_search`, on the learner's own model of the
-  plant from the first ``search_states`` pair states, its own stream of the loop's
-  generator); the evaluation states are simulated for the record only.
+  pool, which QS then simulates too), then with ``policy="search"`` the theta near it, or
+  theta^{k-1}, that the label model prefers (`prefmpc_learner.policy_search`, on the
+  learner's own model of the plant from the first ``search_states`` pair states, its own
+  stream of the loop's generator); the evaluation states are simulated for the record only.
 - Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs
   ("farthest"), uniformly in X0 ("uniform"), or ("uncertain") the (state, opponent) of largest
   expected information gain under the bootstrap posterior among ``qs_x0_candidates`` uniform
