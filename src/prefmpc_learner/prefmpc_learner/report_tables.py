@@ -103,7 +103,8 @@ def tables_markdown(doc: dict[str, Any]) -> str:
         f"{', '.join(cfg['recipes'])}; |C^0| = {al['n_controllers']}, |D^0| = {al['n_initial']}, "
         f"pool {al['n_pool']}, {al['iterations']} AL iterations of {al['n_k']} label(s); MPC "
         f"horizon {al['horizon']}, N = {al['n_steps']} steps, eps = {al['eps']}; acquisition "
-        f"{al['acquisition']}, QS state {al['qs_x0']}; {al['n_eval']} evaluation states, "
+        f"{al['acquisition']}, QS state {al['qs_x0']}, label model {al.get('label_model')}, "
+        f"policy {al.get('policy')}; {al['n_eval']} evaluation states, "
         f"{n_test} test states; label noise: flip {cfg['flip_probs']}, beta {cfg['beta']}.",
         "",
         f"Cells: {ci_note}. Settling times in steps on the {n_test} held-out test states "
