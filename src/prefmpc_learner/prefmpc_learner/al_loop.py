@@ -35,12 +35,15 @@ Documented choices:
   controller pool.
 - "full" labels D^0 and the whole pool and is learned like iteration 0 and 1 of the others:
   paper, a random start and a warm start from D^0's theta^0, the better on the evaluation
-  states kept; prefmpc, one certified fit (history entry 0 only).
+  states kept; prefmpc, one certified fit (history entry 0 only), with ``policy="search"``
+  searched ``iterations + 1`` times, each search's pick the next one's incumbent, as an AL
+  run's last theta is (the same selection with the same budget).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from dataclasses import replace
 
 import numpy as np
 
@@ -269,9 +272,16 @@ class ALLoop:
                          "unlabelled": unlabelled}  # fmt: skip
             fit = fit_prefmpc(cfg, fT, fS, y, problem.A, problem.B, rng=self._posterior_rng,
                               **extra)  # fmt: skip
-            incumbent = None if self._current is None else self._current.theta
-            return {"fit": refine(fit, cfg, problem.plant, self._search_x0, self._search_rng,
-                                  incumbent)}  # fmt: skip
+            if cfg.policy == "search":
+                # full's one fit gets the searches of an AL run's last theta, chained the same way
+                n_runs = cfg.iterations + 1 if self.strategy == "full" else 1
+                incumbent = None if self._current is None else self._current.theta
+                for _ in range(n_runs):
+                    fit_k = refine(fit, cfg, problem.plant, self._search_x0, self._search_rng,
+                                   incumbent)  # fmt: skip
+                    incumbent = fit_k.theta
+                fit = replace(fit_k, fit={**fit_k.fit, "search_runs": n_runs})
+            return {"fit": fit}
         out = {"random": fit_paper(cfg, fT, fS, y, problem.nu, warm=None, rng=self._rng)}
         if self._current is not None:
             out["warm"] = fit_paper(cfg, fT, fS, y, problem.nu, warm=self._current.params,

@@ -38,7 +38,8 @@ def dumps(doc: dict[str, Any]) -> str:
 def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     """Write ``results.json``, ``tables.md``, ``fig1_settling.png`` (random, pool, qs of every
     recipe), ``fig2_diversity.png`` (with pool variants), ``fig3_labels.png`` (test settling
-    against labels per noise level, the peers too). Returns the paths by kind."""
+    against labels per noise level, the peers too); a figure only when it has runs to show (an
+    experiment of "full" alone has no curve). Returns the paths by kind."""
     from prefmpc_learner.figures import plot_curves, plot_test_vs_labels
     from prefmpc_learner.report_tables import tables_markdown
 
@@ -57,9 +58,10 @@ def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     main = [
         n for n in clean if meta[n]["strategy"] != "full" and "[" not in n and meta[n]["recipe"]
     ]
-    paths["fig1"] = out / "fig1_settling.png"
-    plot_curves(summary, main, paths["fig1"], "Settling time on the evaluation states per AL "
-                "iteration (Fig. 1)", refs)  # fmt: skip
+    if main:
+        paths["fig1"] = out / "fig1_settling.png"
+        plot_curves(summary, main, paths["fig1"], "Settling time on the evaluation states per "
+                    "AL iteration (Fig. 1)", refs)  # fmt: skip
     pools = [n for n in clean if meta[n]["strategy"] == "pool"]
     if len(pools) > len(doc["config"]["recipes"]):
         paths["fig2"] = out / "fig2_diversity.png"
@@ -69,7 +71,8 @@ def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     for n in runs:
         if meta[n]["strategy"] != "full" and "[" not in n:
             panels.setdefault(f"{meta[n]['flip_prob']:.0%} flipped labels", []).append(n)
-    best = summary["controllers"]["best_c0"]["test_mean_settling"]["mean"]
-    paths["fig3"] = out / "fig3_labels.png"
-    plot_test_vs_labels(summary, panels, paths["fig3"], {"best C^0": best} if best else None)
+    if panels:
+        best = summary["controllers"]["best_c0"]["test_mean_settling"]["mean"]
+        paths["fig3"] = out / "fig3_labels.png"
+        plot_test_vs_labels(summary, panels, paths["fig3"], {"best C^0": best} if best else None)
     return paths

@@ -238,6 +238,18 @@ def test_one_seed_tables_say_no_ci(tmp_path):
     assert doc["summary"]["paired_vs_random"] == {}
 
 
+def test_an_experiment_of_full_alone_writes_its_tables_without_curve_figures(tmp_path):
+    args = [a if a != "0-1" else "4" for a in TINY]
+    args = [*args, "--strategies", "full", "--diversity", "Dp+d", "--jobs", "1",
+            "--recipes", "prefmpc", "--flip-probs", "0"]  # fmt: skip
+    assert _run([*args, "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "tables.md").exists()
+    assert not list(tmp_path.glob("*.png"))
+    run = json.loads((tmp_path / "results.json").read_text())["seeds"]["4"]["strategies"]
+    # full searched as often as an AL run's last theta (iterations + 1 = 3 times, chained)
+    assert run["prefmpc/full"]["history"][0]["fit"]["search_runs"] == 3
+
+
 def test_the_peers_run_once_per_noise_level_beside_the_recipes(tmp_path):
     """glisp and prefbo: no recipe, named by the strategy, every label in their curves; the
     tables give test settling at 10 labels (the budget: 8 + 2) and wall time per label."""
