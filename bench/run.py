@@ -268,7 +268,7 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
     raw["run_direct"] = {"batch_s": t_batch, "per_step_s": t_step}
     out.append(
         Figure(
-            "one seed, run_direct (paper recipe)",
+            "one seed, run_direct (the default recipe)",
             t_batch,
             "s",
             t_step,
