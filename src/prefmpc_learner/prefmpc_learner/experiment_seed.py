@@ -34,42 +34,14 @@ from typing import Any, cast
 import numpy as np
 
 from prefmpc_learner.direct import BatchSimulator, drive
+from prefmpc_learner.evaluation import Scorer, metrics_block
 from prefmpc_learner.experiment_config import BEST_C0, ExperimentConfig
 from prefmpc_learner.experiment_stats import compare_to_full
-from prefmpc_learner.metrics import max_abs_u, settling_time
 from prefmpc_learner.peer_loops import make_loop
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import split_generators
-from prefmpc_learner.trajectory import simulate_batch
-from prefmpc_mpc.theta import Theta
 
 __all__ = ["run_seed"]
-
-
-class _Scorer:
-    """Settling times and max |u| of a theta's closed loops from fixed initial states."""
-
-    def __init__(self, plant: Any, horizon: int, n_steps: int, C: np.ndarray, eps: float):
-        self.plant, self.horizon, self.n_steps, self.C, self.eps = plant, horizon, n_steps, C, eps
-        self.fallbacks = 0
-
-    def __call__(self, theta: Theta, x0s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        batch = simulate_batch(self.plant, theta, x0s, self.n_steps, horizon=self.horizon)
-        self.fallbacks += batch.n_fallback
-        trajs = batch.trajectories
-        kappa = np.atleast_1d(settling_time(trajs, self.C, self.eps)).astype(int)
-        return kappa, np.atleast_1d(max_abs_u(trajs)).astype(float)
-
-
-def _metrics_block(kappa: np.ndarray, umax: np.ndarray, n_steps: int) -> dict[str, Any]:
-    return {
-        "mean_settling": float(np.mean(kappa)),
-        "max_settling": int(np.max(kappa)),
-        "unsettled": int(np.sum(kappa >= n_steps)),
-        "mean_max_u": float(np.mean(umax)),
-        "settling": kappa.tolist(),
-        "max_u": umax.tolist(),
-    }
 
 
 def run_seed(
@@ -96,7 +68,7 @@ def run_seed(
     }
     test_x0 = np.asarray(plant.sample_x0(g_test, config.n_test), dtype=float)
     simulator = BatchSimulator(plant, al.horizon)
-    score = _Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
+    score = Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
     caches: dict[float, dict] = {}
     runs: dict[str, dict[str, Any]] = {}
     timing: dict[str, Any] = {}
@@ -140,8 +112,8 @@ def run_seed(
             },
             "unstable_thetas": sum(not h.stability["stable"] for h in res.history),
             "final": {
-                "eval": _metrics_block(final.eval_settling, final.eval_max_u, al.n_steps),
-                "test": _metrics_block(*tests[run.name], al.n_steps),
+                "eval": metrics_block(final.eval_settling, final.eval_max_u, al.n_steps),
+                "test": metrics_block(*tests[run.name], al.n_steps),
                 "vs_full": None,
             },
         }
@@ -164,8 +136,8 @@ def run_seed(
             c: {"max_settling": v[0], "mean_settling": v[1]} for c, v in selection.items()
         },
         "final": {
-            "eval": _metrics_block(selection[best][3], selection[best][4], al.n_steps),
-            "test": _metrics_block(*tests[BEST_C0], al.n_steps),
+            "eval": metrics_block(selection[best][3], selection[best][4], al.n_steps),
+            "test": metrics_block(*tests[BEST_C0], al.n_steps),
             "vs_full": None,
         },
     }

@@ -33,13 +33,12 @@ from typing import Any
 import numpy as np
 from scipy.special import expit
 
+from prefmpc_learner.evaluation import Scorer, metrics_block
 from prefmpc_learner.experiment_config import parse_seeds
-from prefmpc_learner.metrics import settling_time
 from prefmpc_learner.oracle_pool import oracle_pool
 from prefmpc_learner.oracle_study import run_study
 from prefmpc_learner.problem import LABEL_MODELS, ALConfig
 from prefmpc_learner.recipes import fit_prefmpc
-from prefmpc_learner.trajectory import simulate_batch
 
 __all__ = ["LABELS", "RUN", "greedy_pool_bound"]
 
@@ -80,17 +79,17 @@ def greedy_pool_bound(
                            rng=np.random.default_rng([int(seed), step]), posterior=posterior,
                            profiles=g[ids], unlabelled=unlabelled)  # fmt: skip
 
+    score = Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
+
     def settling(
         ids: list[int], step: int, x0s: np.ndarray, last: float | None = None
-    ) -> np.ndarray:
-        """Settling on x0s of the MPC fitted to pairs ``ids`` (the last one labelled ``last``
-        instead of its oracle label when given)."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Settling and max |u| on x0s of the MPC fitted to pairs ``ids`` (the last one
+        labelled ``last`` instead of its oracle label when given)."""
         given = y[ids].copy()
         if last is not None:
             given[-1] = last
-        fit = fit_on(ids, given, step)
-        batch = simulate_batch(plant, fit.theta, x0s, al.n_steps, horizon=al.horizon)
-        return np.atleast_1d(settling_time(batch.trajectories, problem.C, al.eps))
+        return score(fit_on(ids, given, step).theta, x0s)
 
     chosen = list(range(len(problem.initial_pairs)))
     remaining = list(range(len(chosen), len(pairs)))
@@ -101,7 +100,7 @@ def greedy_pool_bound(
         scored = remaining
         if candidates is not None and candidates < len(remaining):
             scored = sorted(pick_rng.choice(remaining, size=candidates, replace=False).tolist())
-        outcome = {c: [float(settling([*chosen, c], step, select_x0, v).mean())
+        outcome = {c: [float(settling([*chosen, c], step, select_x0, v)[0].mean())
                        for v in outcomes] for c in scored}  # fmt: skip
         if labels == "expected":  # P(first preferred) under the learner's belief
             fit = fit_on(chosen, y[chosen], step, posterior=al.label_model == "none")
@@ -118,9 +117,7 @@ def greedy_pool_bound(
         chosen.append(scored[best])
         remaining.remove(scored[best])
         select_curve.append(scores[best])
-    kappa = settling(chosen, al.iterations * al.n_k, test_x0)
-    test = {"mean_settling": float(kappa.mean()), "max_settling": int(kappa.max()),
-            "unsettled": int(np.sum(kappa >= al.n_steps))}  # fmt: skip
+    test = metrics_block(*settling(chosen, al.iterations * al.n_k, test_x0), al.n_steps)
     n0 = len(problem.initial_pairs)
     return {
         "chosen_pool_pairs": [i - n0 for i in chosen[n0:]],

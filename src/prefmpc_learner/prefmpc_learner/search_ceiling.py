@@ -24,14 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from prefmpc_learner.evaluation import Scorer, metrics_block
 from prefmpc_learner.experiment_config import parse_seeds
-from prefmpc_learner.metrics import settling_time
 from prefmpc_learner.oracle_pool import oracle_pool
 from prefmpc_learner.oracle_study import run_study
 from prefmpc_learner.policy_search import SearchSettings, cross_entropy, scaled_theta
 from prefmpc_learner.problem import ALConfig
 from prefmpc_learner.recipes import fit_prefmpc
-from prefmpc_learner.trajectory import simulate_batch
 
 __all__ = ["RUN", "search_ceiling"]
 
@@ -65,13 +64,11 @@ def search_ceiling(
     )
     settings = SearchSettings.of(al)
 
-    def settling(theta, x0s: np.ndarray) -> np.ndarray:
-        batch = simulate_batch(plant, theta, x0s, al.n_steps, horizon=al.horizon)
-        return np.atleast_1d(settling_time(batch.trajectories, problem.C, al.eps))
+    scorer = Scorer(plant, al.horizon, al.n_steps, problem.C, al.eps)
 
     def score(a: np.ndarray) -> np.ndarray:
         thetas = [scaled_theta(start, row, plant, al.terminal) for row in a]
-        return np.array([-settling(th, select_x0).mean() for th in thetas])
+        return np.array([-scorer(th, select_x0)[0].mean() for th in thetas])
 
     rng = np.random.default_rng([int(seed), SELECT_STREAM, 2])
     a_all, u_all = cross_entropy(score, start.Q.shape[0] + start.R.shape[0], settings, rng)
@@ -79,9 +76,7 @@ def search_ceiling(
     theta = start if best == 0 else scaled_theta(start, a_all[best], plant, al.terminal)
 
     def test_of(th) -> dict[str, Any]:
-        kappa = settling(th, data.test_x0)
-        return {"mean_settling": float(kappa.mean()), "max_settling": int(kappa.max()),
-                "unsettled": int(np.sum(kappa >= al.n_steps))}  # fmt: skip
+        return metrics_block(*scorer(th, data.test_x0), al.n_steps)
 
     return {
         "select_mean_settling": float(-u_all[best]),
