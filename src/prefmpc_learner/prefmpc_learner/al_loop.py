@@ -58,7 +58,7 @@ from prefmpc_learner.loop_io import (
     SimulateRequest,
 )
 from prefmpc_learner.metrics import max_abs_u, settling_time
-from prefmpc_learner.policy_search import refine
+from prefmpc_learner.policy_search import ExactRuns, refine
 from prefmpc_learner.problem import ALConfig, Problem, TrajKey
 from prefmpc_learner.recipes import Candidate, expected_pool_entropy, fit_paper, fit_prefmpc
 from prefmpc_learner.strategies import (
@@ -126,7 +126,12 @@ class ALLoop:
         self._search_rng = _child_stream(rng, SEARCH_KEY)
         pair_states = dict.fromkeys(s for pair in (*problem.initial_pairs, *problem.pool_pairs)
                                     for _, s in pair)  # fmt: skip
-        self._search_x0 = np.stack([problem.states[s] for s in pair_states][: config.search_states])
+        self._search_runs = ExactRuns(
+            problem.plant,
+            np.stack([problem.states[s] for s in pair_states][: config.search_states]),
+            config.n_steps,
+            config.horizon,
+        )
         self.controllers: dict[str, Theta] = dict(problem.controllers)  # C^k
         self.states: dict[str, np.ndarray] = dict(problem.states)
         self.pairs: list[tuple[TrajKey, TrajKey]] = []
@@ -277,8 +282,7 @@ class ALLoop:
                 n_runs = cfg.iterations + 1 if self.strategy == "full" else 1
                 incumbent = None if self._current is None else self._current.theta
                 for _ in range(n_runs):
-                    fit_k = refine(fit, cfg, problem.plant, self._search_x0, self._search_rng,
-                                   incumbent)  # fmt: skip
+                    fit_k = refine(fit, cfg, self._search_runs, self._search_rng, incumbent)
                     incumbent = fit_k.theta
                 fit = replace(fit_k, fit={**fit_k.fit, "search_runs": n_runs})
             return {"fit": fit}

@@ -52,6 +52,7 @@ from prefmpc_mpc.stability import dare_terminal, normalized
 from prefmpc_mpc.theta import Theta
 
 __all__ = [
+    "ExactRuns",
     "SearchSettings",
     "clipped_lqr_profiles",
     "cross_entropy",
@@ -91,6 +92,38 @@ class SearchSettings:
         return cls(config.search_rounds, config.search_population, config.search_radius,
                    config.search_checked, config.search_preference, config.n_steps,
                    config.horizon, config.terminal)  # fmt: skip
+
+
+class ExactRuns:
+    """The profiles of the exact MPC runs of thetas from the search states ``x0s``, kept from
+    one search to the next for the thetas that come back (the pick is the next search's
+    incumbent; "full"'s chained searches share one fit). Thetas are matched by identity; a
+    simulation is deterministic, so a kept profile is, to the bit, the one a new simulation
+    would give."""
+
+    def __init__(self, plant: Any, x0s: np.ndarray, n_steps: int, horizon: int) -> None:
+        self.plant, self.n_steps, self.horizon = plant, n_steps, horizon
+        self.x0s = np.array(x0s, dtype=float)
+        self._C = np.asarray(plant.C, dtype=float)
+        self._kept: list[tuple[Theta, np.ndarray]] = []
+
+    def profiles(self, thetas: list[Theta]) -> list[np.ndarray]:
+        """`label_model.profile` of the runs of each of ``thetas`` (S, 2N + 1), simulated
+        unless kept."""
+        out = []
+        for th in thetas:
+            prof = next((p for t, p in self._kept if t is th), None)
+            if prof is None:
+                runs = simulate_batch(self.plant, th, self.x0s, self.n_steps,
+                                      horizon=self.horizon)  # fmt: skip
+                prof = profile(runs.trajectories, self._C)
+                self._kept.append((th, prof))
+            out.append(prof)
+        return out
+
+    def keep(self, thetas: list[Theta]) -> None:
+        """Forget the profiles of every theta but ``thetas``."""
+        self._kept = [(t, p) for t, p in self._kept if any(t is th for th in thetas)]
 
 
 def utility(model: LabelModel, profiles: np.ndarray) -> np.ndarray:
@@ -189,8 +222,7 @@ def cross_entropy(
 def search_theta(
     theta: Theta,
     model: LabelModel,
-    plant: Any,
-    x0s: np.ndarray,
+    runs: ExactRuns,
     settings: SearchSettings,
     rng: np.random.Generator,
     incumbent: Theta | None = None,
@@ -198,9 +230,9 @@ def search_theta(
     """The theta of largest exact mean utility gain over ``theta`` among ``theta`` (gain 0),
     the search's best checked candidates and ``incumbent`` whose runs the label model prefers
     to the fit's with mean probability at least ``settings.preference`` (see the module
-    docstring), and what to report."""
+    docstring), from the states of ``runs``, and what to report."""
     nx, nu = theta.Q.shape[0], theta.R.shape[0]
-    C = np.asarray(plant.C, dtype=float)
+    plant, x0s = runs.plant, runs.x0s
     Q0, R0 = theta.Q, theta.R
 
     def model_utility(a: np.ndarray) -> np.ndarray:
@@ -217,15 +249,13 @@ def search_theta(
               for i in order]  # fmt: skip
     if incumbent is not None:
         thetas.append(incumbent)
-    per_state = []
-    for th in thetas:
-        runs = simulate_batch(plant, th, x0s, settings.n_steps, horizon=settings.horizon)
-        per_state.append(utility(model, profile(runs.trajectories, C)))
+    per_state = [utility(model, prof) for prof in runs.profiles(thetas)]
     diff = np.stack(per_state) - per_state[0]  # log-odds of each run against the fit's
     gain, preference = diff.mean(axis=1), expit(diff).mean(axis=1)
     admissible = np.where(preference >= settings.preference, gain, -np.inf)
     admissible[0] = 0.0
     pick = int(np.argmax(admissible))  # the first maximum: the fit on ties
+    runs.keep([thetas[0], thetas[pick]])
     searched = pick < len(order)
     return thetas[pick], {
         "search_gain": float(gain[pick]),
@@ -241,17 +271,17 @@ def search_theta(
 def refine(
     candidate: Candidate,
     config: ALConfig,
-    plant: Any,
-    x0s: np.ndarray,
+    runs: ExactRuns,
     rng: np.random.Generator,
     incumbent: Theta | None = None,
 ) -> Candidate:
-    """``candidate`` with the theta of ``config.policy``: the search's (its report added to the
-    fit's; ``incumbent`` the theta published last, if any) for "search", unchanged for "fit"."""
+    """``candidate`` with the theta of ``config.policy``: the search's from the states of
+    ``runs`` (its report added to the fit's; ``incumbent`` the theta published last, if any)
+    for "search", unchanged for "fit"."""
     if config.policy != "search":
         return candidate
     if candidate.label_model is None:
         raise ValueError("policy='search' needs a candidate with a label model")
-    theta, report = search_theta(candidate.theta, candidate.label_model, plant, x0s,
+    theta, report = search_theta(candidate.theta, candidate.label_model, runs,
                                  SearchSettings.of(config), rng, incumbent)  # fmt: skip
     return replace(candidate, theta=theta, fit={**candidate.fit, **report})

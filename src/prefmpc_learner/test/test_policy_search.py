@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from prefmpc_learner import policy_search
 from prefmpc_learner.label_model import LabelModel, profile
 from prefmpc_learner.policy_search import (
+    ExactRuns,
     SearchSettings,
     _dare_batch,
     clipped_lqr_profiles,
@@ -45,6 +47,10 @@ def _x0s(n: int, scale: float = 1.0) -> np.ndarray:
     return scale * PLANT.sample_x0(np.random.default_rng(3), n)
 
 
+def _runs(x0s: np.ndarray) -> ExactRuns:
+    return ExactRuns(PLANT, x0s, N, N)
+
+
 def test_batched_dare_is_scipys():
     rng = np.random.default_rng(0)
     Qs = np.stack([np.diag(10.0 ** rng.uniform(-2, 2, 6)) for _ in range(5)])
@@ -79,8 +85,8 @@ def test_the_model_tracks_the_mpc_where_inputs_saturate():
 
 def test_search_improves_on_the_fit_and_is_a_function_of_its_inputs():
     theta, model, x0s = _theta(q=1.0, r=10.0), _model(), _x0s(24)
-    got, report = search_theta(theta, model, PLANT, x0s, _settings(), np.random.default_rng(5))
-    again, _ = search_theta(theta, model, PLANT, x0s, _settings(), np.random.default_rng(5))
+    got, report = search_theta(theta, model, _runs(x0s), _settings(), np.random.default_rng(5))
+    again, _ = search_theta(theta, model, _runs(x0s), _settings(), np.random.default_rng(5))
     assert got == again
     assert report["search_gain"] > 0.0
     assert report["search_preference"] >= 0.6
@@ -95,19 +101,19 @@ def test_search_improves_on_the_fit_and_is_a_function_of_its_inputs():
 
 def test_search_keeps_the_fit_when_nothing_is_checked_or_nothing_is_better():
     theta, model, x0s = _theta(), _model(), _x0s(12)
-    kept, report = search_theta(theta, model, PLANT, x0s, _settings(checked=0),
+    kept, report = search_theta(theta, model, _runs(x0s), _settings(checked=0),
                                 np.random.default_rng(0))  # fmt: skip
     assert kept is theta
     assert report["search_pick"] == 0
     # a label model that barely prefers anything: its best candidate is not preferred enough
     vague = _model(strength=1e-3)
-    kept, report = search_theta(_theta(r=10.0), vague, PLANT, x0s, _settings(),
+    kept, report = search_theta(_theta(r=10.0), vague, _runs(x0s), _settings(),
                                 np.random.default_rng(0))  # fmt: skip
     assert report["search_pick"] == 0
     assert report["search_gain"] == 0.0
     assert 0.5 < report["search_best_preference"] < 0.6
     # the same search under the sharper model moves: the threshold is what held it back
-    _, report = search_theta(_theta(r=10.0), model, PLANT, x0s, _settings(),
+    _, report = search_theta(_theta(r=10.0), model, _runs(x0s), _settings(),
                              np.random.default_rng(0))  # fmt: skip
     assert report["search_pick"] > 0
 
@@ -116,7 +122,7 @@ def test_the_incumbent_stays_while_the_model_prefers_it():
     model, x0s = _model(), _x0s(12)
     slow, good = _theta(q=1.0, r=10.0), _theta(q=3.0, r=0.05)
     narrow = _settings(radius=0.05)  # the search cannot get far from the slow fit
-    kept, report = search_theta(slow, model, PLANT, x0s, narrow, np.random.default_rng(0),
+    kept, report = search_theta(slow, model, _runs(x0s), narrow, np.random.default_rng(0),
                                 incumbent=good)  # fmt: skip
     assert kept is good
     assert report["search_kept_incumbent"]
@@ -124,7 +130,7 @@ def test_the_incumbent_stays_while_the_model_prefers_it():
     assert report["search_gain"] > 0.0
     assert report["search_max_log_scale"] == 0.0
     # an incumbent the model likes less than the fit is dropped
-    dropped, report = search_theta(good, model, PLANT, x0s, narrow, np.random.default_rng(0),
+    dropped, report = search_theta(good, model, _runs(x0s), narrow, np.random.default_rng(0),
                                    incumbent=slow)  # fmt: skip
     assert dropped is not slow
     assert not report["search_kept_incumbent"]
@@ -138,3 +144,32 @@ def test_config_policy_follows_the_label_model():
         ALConfig(label_model="none", policy="search")
     with pytest.raises(ValueError, match="search_population"):
         ALConfig(search_population=1)
+
+
+def test_kept_runs_change_nothing_and_save_the_fit_and_incumbent_runs(monkeypatch):
+    model, x0s = _model(), _x0s(12)
+    fit = _theta(q=1.0, r=10.0)
+    calls = []
+    simulate = policy_search.simulate_batch
+
+    def counted(plant, th, *args, **kw):
+        calls.append(th)
+        return simulate(plant, th, *args, **kw)
+
+    monkeypatch.setattr(policy_search, "simulate_batch", counted)
+    chained, incumbent = _runs(x0s), None
+    for k in range(3):  # "full": one fit, each search's pick the next one's incumbent
+        rng = np.random.default_rng(k)
+        got, report = search_theta(fit, model, chained, _settings(), rng, incumbent)
+        again, report_again = search_theta(fit, model, _runs(x0s), _settings(),
+                                           np.random.default_rng(k), incumbent)  # fmt: skip
+        assert got == again
+        assert report == report_again
+        incumbent = got
+    checked = _settings().checked
+    # fresh: the fit, the checked and (after the first) the incumbent, each time
+    fresh_runs = 3 * (1 + checked) + 2
+    # chained: the fit once, the checked each time, the incumbent never (it was the last pick)
+    chained_runs = 1 + 3 * checked
+    assert len(calls) == fresh_runs + chained_runs
+    assert sum(th is fit for th in calls) == 3 + 1
