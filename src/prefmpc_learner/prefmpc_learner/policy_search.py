@@ -17,11 +17,7 @@ model of a closed loop is the input-clipped LQR of (Q', R') (the MPC with its DA
 cost is that LQR wherever its input bounds are inactive), all candidates and states in one
 vectorized rollout, the DAREs by the structure-preserving doubling algorithm (Chu et al.
 2005) in one batch. The ``checked`` candidates the model ranks first, and the fit itself, are
-then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`). The default budget,
-16 rounds of 32, was chosen on seeds 100-119 (README): against 8 rounds of 16 every strategy's
-MPC settled about 0.1 step faster, for about 0.03 s an iteration (the model's rollouts are
-cheap; the exact runs are what costs), while 32 rounds, or 8 checked candidates, gained nothing
-more.
+then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`).
 
 The returned theta is the candidate of largest exact mean utility gain over the fit (the mean
 log-odds that a person prefers its run to the fit's from the same state) among those whose

@@ -138,8 +138,8 @@ class ALConfig:
     label_model: str = AUTO
     label_lams: tuple[float, ...] = (0.5, 5.0, 50.0, 500.0)
     policy: str = AUTO
-    search_rounds: int = 16
-    search_population: int = 32
+    search_rounds: int = 8
+    search_population: int = 16
     search_radius: float = 4.0
     search_checked: int = 4
     search_states: int = 64

@@ -11,8 +11,7 @@ runs gives the headroom left to any acquisition strategy. The cross-entropy meth
 global optimizer: this is a ceiling in practice, not in theory.
 
 ``python -m prefmpc_learner.search_ceiling --seeds 0-19 --jobs 2 --out DIR [--rounds R]
-[--population N]`` (default: the learner's budget, one search) writes ``DIR/results.json`` with
-the run ``prefmpc/search-oracle``.
+[--population N]`` writes ``DIR/results.json`` with the run ``prefmpc/search-oracle``.
 """
 
 from __future__ import annotations
@@ -93,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-19"))
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--n-select", type=int, default=64)
-    parser.add_argument("--rounds", type=int, default=ALConfig.search_rounds)
-    parser.add_argument("--population", type=int, default=ALConfig.search_population)
+    parser.add_argument("--rounds", type=int, default=16)
+    parser.add_argument("--population", type=int, default=32)
     parser.add_argument("--radius", type=float, default=ALConfig.search_radius)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
