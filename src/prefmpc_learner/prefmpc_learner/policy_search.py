@@ -17,7 +17,10 @@ model of a closed loop is the input-clipped LQR of (Q', R') (the MPC with its DA
 cost is that LQR wherever its input bounds are inactive), all candidates and states in one
 vectorized rollout, the DAREs by the structure-preserving doubling algorithm (Chu et al.
 2005) in one batch. The ``checked`` candidates the model ranks first, and the fit itself, are
-then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`).
+then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`). A larger budget
+gives a better MPC but does not fit the speed targets: 16 rounds of 32 settled every strategy
+about 0.1 step faster (seeds 0-19 and 100-119, README) and doubled the experiment's time, since
+the model's rollouts then cost more than the exact runs.
 
 The returned theta is the candidate of largest exact mean utility gain over the fit (the mean
 log-odds that a person prefers its run to the fit's from the same state) among those whose
