@@ -650,10 +650,6 @@ class BatchMPC:
         diverged = bad.any(axis=1)
         fallback_step[diverged] = bad[diverged].argmax(axis=1)
         fallback = parked | diverged
-        # A new per-step MPC for each rollout, as when every rollout had its own BatchMPC: an
-        # OSQP solver reset after other episodes is not, to the last bit, a new one, and the
-        # ill-conditioned thetas that fall back are the ones where those bits grow.
-        self._mpc = None
         for i in np.flatnonzero(fallback):
             xs[i], us[i] = self._per_step(X0[i], n_steps)
         return BatchRollout(
