@@ -8,9 +8,9 @@ of the experiment; both give the same trajectories to ~1e-9 wherever both certif
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import OrderedDict, defaultdict
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -20,6 +20,10 @@ from prefmpc_learner.peer_loops import make_loop
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import ALConfig, TrajKey, split_generators
 from prefmpc_learner.trajectory import Trajectory, simulate, simulate_batch
+
+if TYPE_CHECKING:  # as in `trajectory`: the batch (and OSQP) loads with the first simulation
+    from prefmpc_mpc.batch import BatchMPC
+    from prefmpc_mpc.theta import Theta
 
 __all__ = ["BatchSimulator", "Simulator", "StepSimulator", "drive", "run_direct"]
 
@@ -51,13 +55,33 @@ class StepSimulator:
         return out
 
 
+KEPT_BATCH_MPCS = 32
+"""Controllers whose `BatchMPC` (and its cache of active sets) a `BatchSimulator` keeps: the C^0
+controllers and learned thetas that query synthesis runs again each iteration from new states
+(a few MB each at most)."""
+
+
 class BatchSimulator:
-    """All tasks of one controller in one batched closed loop; counts the fallbacks."""
+    """All tasks of one controller in one batched closed loop; counts the fallbacks. The
+    `BatchMPC`s of the last ``KEPT_BATCH_MPCS`` thetas are kept (matched by identity), so a
+    controller simulated again reuses its active sets; the trajectories do not depend on it."""
 
     def __init__(self, plant: Any, horizon: int) -> None:
         self.plant = plant
         self.horizon = int(horizon)
         self.fallbacks = 0
+        self._mpcs: OrderedDict[int, tuple[Theta, BatchMPC]] = OrderedDict()
+
+    def _mpc(self, theta: Theta) -> BatchMPC:
+        from prefmpc_mpc.batch import BatchMPC
+
+        kept = self._mpcs.pop(id(theta), None)
+        if kept is None or kept[0] is not theta:
+            kept = (theta, BatchMPC(self.plant, theta, self.horizon))
+        self._mpcs[id(theta)] = kept
+        while len(self._mpcs) > KEPT_BATCH_MPCS:
+            self._mpcs.popitem(last=False)
+        return kept[1]
 
     def __call__(self, tasks: Sequence[SimTask]) -> dict[TrajKey, Trajectory]:
         groups: dict[tuple[str, int], list[SimTask]] = defaultdict(list)
@@ -72,6 +96,7 @@ class BatchSimulator:
                 n_steps,
                 horizon=self.horizon,
                 name=cid,
+                mpc=self._mpc(group[0].theta),
             )
             self.fallbacks += batch.n_fallback
             out.update({t.key: traj for t, traj in zip(group, batch.trajectories, strict=True)})

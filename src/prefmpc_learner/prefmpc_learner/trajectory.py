@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # the batch (and OSQP, for its fallback) loads with simulate_batch only
-    from prefmpc_mpc.batch import BatchRollout
+    from prefmpc_mpc.batch import BatchMPC, BatchRollout
     from prefmpc_mpc.theta import Theta
 
 __all__ = ["BatchTrajectories", "Trajectory", "simulate", "simulate_batch"]
@@ -126,16 +126,21 @@ def simulate_batch(
     horizon: int = 30,
     name: str = "",
     theta_version: int = 0,
+    mpc: BatchMPC | None = None,
 ) -> BatchTrajectories:
     """The closed loops of the MPC with objective ``theta`` from every row of ``x0s`` (B, nx),
     ``n_steps`` each, solved together by `prefmpc_mpc.batch.BatchMPC` (one exact box QP per
     member and tick); equal to ``simulate(plant, MPC(plant, theta, horizon), x0)`` per row to
     round-off wherever both certify their QPs. Members the batch cannot certify are simulated
-    by that per-step path (``fallback``).
+    by that per-step path (``fallback``). ``mpc``: a `BatchMPC` of ``theta`` and ``horizon``
+    built before, whose cache of active sets then serves this call too (the trajectories do
+    not depend on it).
     """
     from prefmpc_mpc.batch import BatchMPC
 
-    rollout = BatchMPC(plant, theta, horizon).rollout(x0s, n_steps)
+    if mpc is None:
+        mpc = BatchMPC(plant, theta, horizon)
+    rollout = mpc.rollout(x0s, n_steps)
     trajectories = [
         Trajectory(x=x, u=u, controller=name, theta_version=theta_version)
         for x, u in zip(rollout.x, rollout.u, strict=True)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from prefmpc_learner.al_loop import ALLoop
-from prefmpc_learner.direct import StepSimulator, drive, run_direct
-from prefmpc_learner.loop_io import LabelRequest, SimulateRequest
+from prefmpc_learner.direct import BatchSimulator, StepSimulator, drive, run_direct
+from prefmpc_learner.loop_io import LabelRequest, SimTask, SimulateRequest
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import ALConfig, make_problem
 from prefmpc_mpc.mpc import MPC
@@ -201,3 +201,21 @@ def test_paper_recipe_rejects_posterior_options():
             ALConfig(recipe="paper", **options)
     with pytest.raises(ValueError, match="recipe"):
         ALConfig(recipe="nope")
+
+
+def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing_a_run(plant):
+    problem = make_problem(PREFMPC, plant, np.random.default_rng(0))
+    (cid, theta), rng = next(iter(problem.controllers.items())), np.random.default_rng(1)
+    kept = BatchSimulator(plant, PREFMPC.horizon)
+
+    def tasks(n):
+        return [SimTask((cid, f"s{j}"), theta, x0, -1, PREFMPC.n_steps)
+                for j, x0 in enumerate(plant.sample_x0(rng, n))]  # fmt: skip
+
+    for batch in (tasks(6), tasks(9)):  # the second call starts from the first one's sets
+        fresh = BatchSimulator(plant, PREFMPC.horizon)(batch)
+        again = kept(batch)
+        for key, traj in fresh.items():
+            np.testing.assert_array_equal(again[key].x, traj.x)
+            np.testing.assert_array_equal(again[key].u, traj.u)
+    assert kept._mpc(theta) is kept._mpc(theta)
