@@ -8,6 +8,7 @@ from prefmpc_learner.direct import BatchSimulator, StepSimulator, drive, run_dir
 from prefmpc_learner.loop_io import LabelRequest, SimTask, SimulateRequest
 from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_learner.problem import ALConfig, make_problem
+from prefmpc_mpc import batch as batch_module
 from prefmpc_mpc.mpc import MPC
 from prefmpc_plant.model import oscillating_masses
 
@@ -203,7 +204,9 @@ def test_paper_recipe_rejects_posterior_options():
         ALConfig(recipe="nope")
 
 
-def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing_a_run(plant):
+def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing_a_run(
+    plant, monkeypatch
+):
     problem = make_problem(PREFMPC, plant, np.random.default_rng(0))
     (cid, theta), rng = next(iter(problem.controllers.items())), np.random.default_rng(1)
     kept = BatchSimulator(plant, PREFMPC.horizon)
@@ -212,10 +215,18 @@ def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing
         return [SimTask((cid, f"s{j}"), theta, x0, -1, PREFMPC.n_steps)
                 for j, x0 in enumerate(plant.sample_x0(rng, n))]  # fmt: skip
 
+    built = []
+
+    class Counted(batch_module.BatchMPC):
+        def __init__(self, *args, **kwargs):
+            built.append(self)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(batch_module, "BatchMPC", Counted)
     for batch in (tasks(6), tasks(9)):  # the second call starts from the first one's sets
         fresh = BatchSimulator(plant, PREFMPC.horizon)(batch)
         again = kept(batch)
         for key, traj in fresh.items():
             np.testing.assert_array_equal(again[key].x, traj.x)
             np.testing.assert_array_equal(again[key].u, traj.u)
-    assert kept._mpc(theta) is kept._mpc(theta)
+    assert len(built) == 3  # two fresh simulators, and one BatchMPC kept for both calls
