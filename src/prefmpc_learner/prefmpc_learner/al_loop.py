@@ -47,6 +47,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from prefmpc_learner.blas import one_blas_thread
 from prefmpc_learner.distances import distance_matrix, trajectory_matrix
 from prefmpc_learner.label_model import profile
 from prefmpc_learner.loop_io import (
@@ -204,7 +205,8 @@ class ALLoop:
     # ---- internals --------------------------------------------------------------------------
     def _advance(self) -> None:
         try:
-            self._pending = next(self._script_iter)
+            with one_blas_thread():  # the learning and selection behind the next request
+                self._pending = next(self._script_iter)
         except StopIteration:
             self._pending = None
 

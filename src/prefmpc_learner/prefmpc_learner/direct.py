@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from prefmpc_learner.al_loop import ALLoop
+from prefmpc_learner.blas import one_blas_thread
 from prefmpc_learner.loop_io import ALResult, SimTask, SimulateRequest
 from prefmpc_learner.peer_loops import make_loop
 from prefmpc_learner.preference import PreferenceFunction
@@ -89,15 +90,16 @@ class BatchSimulator:
             groups[(task.key[0], task.n_steps)].append(task)
         out = {}
         for (cid, n_steps), group in sorted(groups.items()):
-            batch = simulate_batch(
-                self.plant,
-                group[0].theta,
-                np.stack([t.x0 for t in group]),
-                n_steps,
-                horizon=self.horizon,
-                name=cid,
-                mpc=self._mpc(group[0].theta),
-            )
+            with one_blas_thread():
+                batch = simulate_batch(
+                    self.plant,
+                    group[0].theta,
+                    np.stack([t.x0 for t in group]),
+                    n_steps,
+                    horizon=self.horizon,
+                    name=cid,
+                    mpc=self._mpc(group[0].theta),
+                )
             self.fallbacks += batch.n_fallback
             out.update({t.key: traj for t, traj in zip(group, batch.trajectories, strict=True)})
         return out

@@ -29,7 +29,6 @@ Generator, int seed or JAX PRNG key).
 from __future__ import annotations
 
 import collections
-import contextlib
 import os
 from collections.abc import Sequence
 from functools import partial
@@ -77,17 +76,13 @@ import numpy.typing as npt  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 from scipy.special import expit  # noqa: E402
 
+from prefmpc_learner.blas import one_blas_thread  # noqa: E402
 from prefmpc_learner.trajectory import Trajectory  # noqa: E402
 from prefmpc_mpc.theta import Theta  # noqa: E402
 
 # numpy in, numpy out; jnp in, jnp out
 Params = TypeVar("Params", np.ndarray, jax.Array)
 
-try:  # optional: single-threaded BLAS inside L-BFGS-B (see `_blas_limit`)
-    from threadpoolctl import ThreadpoolController
-except ImportError:  # pragma: no cover - depends on the environment
-    ThreadpoolController = None
-_BLAS: list = []  # the lazily created ThreadpoolController
 
 __all__ = [
     "Layout",
@@ -297,20 +292,6 @@ def _value_and_grad(
     return jax.value_and_grad(objective)(params, G, y, mask, reg, layout)
 
 
-def _blas_limit():
-    """Limit BLAS to one thread while scipy's L-BFGS-B runs, when threadpoolctl is installed.
-
-    Its tiny dense algebra (n_params ~ 50) with a multi-threaded OpenBLAS competing against
-    XLA's CPU threads costs milliseconds per iteration on a 2-core machine (measured ~10x
-    slower fits); one thread avoids that.
-    """
-    if ThreadpoolController is None:
-        return contextlib.nullcontext()
-    if not _BLAS:
-        _BLAS.append(ThreadpoolController())
-    return _BLAS[0].limit(limits=1, user_api="blas")
-
-
 def capacity(n: int, minimum: int = 64) -> int:
     """Padded dataset size: the next power of two >= n, at least ``minimum``."""
     return max(minimum, 1 << max(n - 1, 0).bit_length())
@@ -429,7 +410,7 @@ class PreferenceSurrogate:
                 v, g = _value_and_grad(p, G, yp, mask, reg, layout=layout)
                 return float(v), np.asarray(g, dtype=float)
 
-            with _blas_limit():
+            with one_blas_thread():
                 res = minimize(
                     fun, best, jac=True, method="L-BFGS-B",
                     options={"maxiter": int(self.lbfgs_maxiter), "gtol": self.lbfgs_gtol},
