@@ -1,9 +1,9 @@
 """One BLAS thread for the learner's algebra, whoever calls it.
 
 Every matrix the learner touches is small (the 6 x 6 plant, 60 x 60 condensed QPs, a few hundred
-labelled rows by 14 unknowns): a second OpenBLAS thread only adds synchronization. Measured on
-2026-12-21's 2-core host (`bench/bench_learner.bench_iteration`), prefmpc's iteration took
-0.37 s with the default two threads and 0.25 s with one (README, "Benchmarks"). It also makes
+labelled rows by 14 unknowns): a second OpenBLAS thread only adds synchronization (on a 2-core
+host a candidate's condensed QP took 2.3 ms to build with two threads, 0.34 ms with one, and
+the bench's AL iteration up to 2x longer; README, "Benchmarks"). It also makes
 the learner's results independent of the caller's thread setting (LAPACK's eigenvalues and
 solves differ in their last bits with the thread count): the direct driver, the graph and the
 experiment's one-thread workers compute the same numbers.
