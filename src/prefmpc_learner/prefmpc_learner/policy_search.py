@@ -18,9 +18,9 @@ cost is that LQR wherever its input bounds are inactive), all candidates and sta
 vectorized rollout, the DAREs by the structure-preserving doubling algorithm (Chu et al.
 2005) in one batch. The ``checked`` candidates the model ranks first, and the fit itself, are
 then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`). A larger budget
-gives a better MPC but does not fit the speed targets: 16 rounds of 32 settled every strategy
-about 0.1 step faster (seeds 0-19 and 100-119, README) and made the experiment 1.5 times as
-long, since the model's rollouts then cost more than the exact runs.
+gives a better MPC at a cost the default does not pay: 16 rounds of 32 settled every strategy
+about 0.1 step faster (seeds 0-19 and 100-119, README) and made the 20-seed experiment 1.2
+times as long (1.5 with an earlier, slower rollout), past its 4-minute target.
 
 The returned theta is the candidate of largest exact mean utility gain over the fit (the mean
 log-odds that a person prefers its run to the fit's from the same state) among those whose
