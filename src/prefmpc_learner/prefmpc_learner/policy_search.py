@@ -18,9 +18,11 @@ cost is that LQR wherever its input bounds are inactive), all candidates and sta
 vectorized rollout, the DAREs by the structure-preserving doubling algorithm (Chu et al.
 2005) in one batch. The ``checked`` candidates the model ranks first, and the fit itself, are
 then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`). A larger budget
-gives a better MPC at a cost the default does not pay: 16 rounds of 32 settled every strategy
-about 0.1 step faster (seeds 0-19 and 100-119, README) and made the 20-seed experiment 1.2
-times as long (1.5 with an earlier, slower rollout), past its 4-minute target.
+is not safer: 16 rounds of 32 settled every strategy about 0.1 step faster on seeds 0-19 and
+100-119, but on the fresh seeds 20-39 only 0.02-0.10 faster, and one run (QS, 10% flipped
+answers) ended with an MPC that leaves 19 of 200 test states unsettled: a wider search finds
+more of the MPCs that a mistaken label model prefers (README). It also made the 20-seed
+experiment 1.2 times as long.
 
 The returned theta is the candidate of largest exact mean utility gain over the fit (the mean
 log-odds that a person prefers its run to the fit's from the same state) among those whose
