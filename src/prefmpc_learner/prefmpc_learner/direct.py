@@ -89,8 +89,8 @@ class BatchSimulator:
         for task in tasks:
             groups[(task.key[0], task.n_steps)].append(task)
         out = {}
-        for (cid, n_steps), group in sorted(groups.items()):
-            with one_blas_thread():
+        with one_blas_thread():
+            for (cid, n_steps), group in sorted(groups.items()):
                 batch = simulate_batch(
                     self.plant,
                     group[0].theta,
@@ -100,8 +100,8 @@ class BatchSimulator:
                     name=cid,
                     mpc=self._mpc(group[0].theta),
                 )
-            self.fallbacks += batch.n_fallback
-            out.update({t.key: traj for t, traj in zip(group, batch.trajectories, strict=True)})
+                self.fallbacks += batch.n_fallback
+                out.update({t.key: tr for t, tr in zip(group, batch.trajectories, strict=True)})
         return out
 
 
