@@ -71,6 +71,8 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
         ("pool", {"recipe": "prefmpc", "acquisition": "margin", "bagging": False}),
         ("pool", {"recipe": "prefmpc", "acquisition": "ud"}),
         ("qs", {"recipe": "prefmpc", "qs_x0": "farthest"}),
+        ("pool", {"acquisition": "decision"}),
+        ("qs", {"qs_x0": "decision"}),
         ("pool", {"label_model": "none"}),
         ("qs", {"label_model": "none"}),
         ("pool", {"label_model": "profile", "policy": "fit"}),

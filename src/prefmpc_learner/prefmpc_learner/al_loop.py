@@ -29,10 +29,13 @@ Documented choices:
 - Query synthesis: x_0^k by `farthest_point` from the initial states of the labeled pairs
   ("farthest"), uniformly in X0 ("uniform"), or ("uncertain") the (state, opponent) of largest
   expected information gain under the bootstrap posterior among ``qs_x0_candidates`` uniform
-  states and every controller of C^{k-1} but theta^{k-1}. Otherwise the opponent is drawn
-  uniformly from C^{k-1} minus theta^{k-1} (a pair of identical trajectories carries no
-  information); the pair is (T_i opponent, T_j MPC theta^{k-1}); the kept theta^k joins the
-  controller pool.
+  states and every controller of C^{k-1} but theta^{k-1}; ("decision") the same with the
+  policy search's rivals of theta^{k-1} as opponents too ("<controller>/rival<j>", simulated
+  for the query, never in C^k), scored by the expected entropy of the search's comparisons
+  after the answer (`LabelModel.expected_pool_entropy` on `Candidate.decision`). Otherwise
+  the opponent is drawn uniformly from C^{k-1} minus theta^{k-1} (a pair of identical
+  trajectories carries no information); the pair is (T_i opponent, T_j MPC theta^{k-1});
+  the kept theta^k joins the controller pool.
 - "full" labels D^0 and the whole pool and is learned like iteration 0 and 1 of the others:
   paper, a random start and a warm start from D^0's theta^0, the better on the evaluation
   states kept; prefmpc, one certified fit (history entry 0 only), with ``policy="search"``
@@ -139,6 +142,7 @@ class ALLoop:
         self.labels: dict[int, float] = {}
         self.history: list[IterationRecord] = []
         self._versions: dict[str, int] = {}
+        self._rivals: dict[str, Theta] = {}  # the search's rivals QS asked about (not in C^k)
         self._trajs: dict[TrajKey, Trajectory] = {}
         self._feats: dict[TrajKey, np.ndarray] = {}
         self._profiles: dict[TrajKey, np.ndarray] = {}
@@ -220,7 +224,7 @@ class ALLoop:
             tasks.append(
                 SimTask(
                     key=key,
-                    theta=self.controllers[cid],
+                    theta=self.controllers[cid] if cid in self.controllers else self._rivals[cid],
                     x0=self.states[sid],
                     iteration=self._versions.get(cid, -1),
                     n_steps=self.config.n_steps,
@@ -367,9 +371,10 @@ class ALLoop:
         assert self._current is not None  # pool scores come after the first fit
         if self.strategy == "random":
             picks = select_random(len(pool_ids), cfg.n_k, self._rng)
-        elif cfg.acquisition == "eer" and self._current.label_model is not None:
+        elif cfg.acquisition in ("eer", "decision") and self._current.label_model is not None:
+            target = self._current.decision if cfg.acquisition == "decision" else None
             score = self._current.label_model.expected_pool_entropy(
-                self._profile_differences([self.pairs[i] for i in pool_ids])
+                self._profile_differences([self.pairs[i] for i in pool_ids]), target
             )
             picks = np.argsort(score, kind="stable")[: cfg.n_k]
         elif cfg.acquisition == "eer":
@@ -403,15 +408,28 @@ class ALLoop:
         current = self.history[-1].controller_id
         choices = [c for c in self.controllers if c != current]
         sid = f"{self.name}/x{k}"
-        if cfg.qs_x0 == "uncertain":
+        if cfg.qs_x0 in ("uncertain", "decision"):
             sids = [f"{sid}c{j}" for j in range(cfg.qs_x0_candidates)]
             xs = problem.x0_min + self._rng.random((len(sids), problem.nx)) * (
                 problem.x0_max - problem.x0_min
             )
             self.states.update({s: x for s, x in zip(sids, xs, strict=True)})
+            model = self._current
+            assert model is not None  # QS synthesizes after the first fit
+            if cfg.qs_x0 == "decision":  # the search's rivals are opponents too
+                rivals = {f"{current}/rival{j}": th for j, th in enumerate(model.rivals)}
+                self._rivals.update(rivals)
+                choices += list(rivals)
             yield from self._simulate([(c, s) for s in sids for c in (*choices, current)])
             pairs = [((c, s), (current, s)) for s in sids for c in choices]
-            self._new_ids = self._add_pairs([pairs[int(np.argmax(bald(self._z(pairs))))]])
+            if cfg.qs_x0 == "decision" and model.label_model is not None:  # (policy search)
+                score = model.label_model.expected_pool_entropy(
+                    self._profile_differences(pairs), model.decision
+                )
+                best = int(np.argmin(score))
+            else:
+                best = int(np.argmax(bald(self._z(pairs))))
+            self._new_ids = self._add_pairs([pairs[best]])
             return
         if cfg.qs_x0 == "uniform":
             x0 = problem.x0_min + self._rng.random(problem.nx) * (problem.x0_max - problem.x0_min)

@@ -32,10 +32,12 @@ DESCRIPTIONS = {
     "lbfgs_maxiter": "paper recipe: L-BFGS-B iterations",
     "recipe": "how theta is learned: paper or prefmpc",
     "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc eer), ud (U x D^k), "
-    "margin (U alone), bald or eer (expected error reduction; bald, eer prefmpc only); "
-    "computed on the label model when there is one",
+    "margin (U alone), bald, eer (expected error reduction) or decision (eer on the policy "
+    "search's comparisons; needs policy search); bald, eer, decision prefmpc only; computed "
+    "on the label model when there is one",
     "qs_x0": "query-synthesis state: auto (the recipe's: paper farthest, prefmpc uncertain), "
-    "farthest, uniform or uncertain (expected information gain; prefmpc only)",
+    "farthest, uniform, uncertain (expected information gain; prefmpc only) or decision "
+    "(the search's rivals as opponents too, by eer on its comparisons; needs policy search)",
     "qs_x0_candidates": "uncertain QS: uniform states tried",
     "rho_rule": "prefmpc recipe: the penalty weight rho, scaled (rho_scale x the features' mean "
     "square) or cv (cross-validated log-likelihood of the labels)",

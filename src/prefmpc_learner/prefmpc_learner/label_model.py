@@ -83,12 +83,14 @@ class LabelModel:
         draws = self.weights + rng.standard_normal((n, self.weights.size)) @ L.T
         return draws @ (np.asarray(g, dtype=float) / self.scale).T
 
-    def expected_pool_entropy(self, g: np.ndarray) -> np.ndarray:
+    def expected_pool_entropy(self, g: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
         """Expected error reduction for this model (as `recipes.expected_pool_entropy` for the
-        cost fit): for each candidate c of ``g`` (m, P), E over y_c ~ expit(z_c) of the
-        candidates' total label entropy after adding (c, y_c), the refit one Newton step from
-        this optimum (exact for the quadratic model of the loss there)."""
+        cost fit): for each candidate c of ``g`` (m, P), E over y_c ~ expit(z_c) of the total
+        label entropy of the ``target`` comparisons (profile differences; default the
+        candidates themselves) after adding (c, y_c), the refit one Newton step from this
+        optimum (exact for the quadratic model of the loss there)."""
         X = np.asarray(g, dtype=float) / self.scale
+        T = X if target is None else np.asarray(target, dtype=float) / self.scale
         p = expit(X @ self.weights)
         # (H + a x x')^-1 x = H^-1 x / (1 + a x' H^-1 x) (Sherman-Morrison), a = p (1 - p)
         Hx = np.linalg.solve(self.hessian, X.T).T
@@ -96,7 +98,7 @@ class LabelModel:
         score = np.zeros(X.shape[0])
         for label, prob in ((1.0, p), (0.0, 1.0 - p)):
             step = (p - label)[:, None] * direction
-            score += prob * label_entropy((self.weights - step) @ X.T).sum(axis=1)
+            score += prob * label_entropy((self.weights - step) @ T.T).sum(axis=1)
         return score
 
     def report(self) -> dict[str, object]:

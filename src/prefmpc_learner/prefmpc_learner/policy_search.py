@@ -58,6 +58,7 @@ from prefmpc_mpc.theta import Theta
 
 __all__ = [
     "ExactRuns",
+    "SearchResult",
     "SearchSettings",
     "clipped_lqr_profiles",
     "cross_entropy",
@@ -129,6 +130,18 @@ class ExactRuns:
     def keep(self, thetas: list[Theta]) -> None:
         """Forget the profiles of every theta but ``thetas``."""
         self._kept = [(t, p) for t, p in self._kept if any(t is th for th in thetas)]
+
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """A search's ``theta``, the ``rivals`` it was preferred to (every other theta run
+    exactly), the ``decision`` that made, as the profile differences of their runs minus the
+    pick's, state by state (rows ordered by rival, then state), and what to ``report``."""
+
+    theta: Theta
+    rivals: tuple[Theta, ...]
+    decision: np.ndarray
+    report: dict[str, Any]
 
 
 def utility(model: LabelModel, profiles: np.ndarray) -> np.ndarray:
@@ -250,11 +263,11 @@ def search_theta(
     settings: SearchSettings,
     rng: np.random.Generator,
     incumbent: Theta | None = None,
-) -> tuple[Theta, dict[str, Any]]:
+) -> SearchResult:
     """The theta of largest exact mean utility gain over ``theta`` among ``theta`` (gain 0),
     the search's best checked candidates and ``incumbent`` whose runs the label model prefers
     to the fit's with mean probability at least ``settings.preference`` (see the module
-    docstring), from the states of ``runs``, and what to report."""
+    docstring), from the states of ``runs``."""
     nx, nu = theta.Q.shape[0], theta.R.shape[0]
     plant, x0s = runs.plant, runs.x0s
     Q0, R0 = theta.Q, theta.R
@@ -279,9 +292,13 @@ def search_theta(
     admissible = np.where(preference >= settings.preference, gain, -np.inf)
     admissible[0] = 0.0
     pick = int(np.argmax(admissible))  # the first maximum: the fit on ties
+    profiles = runs.profiles(thetas)
+    rivals = [j for j in range(len(thetas)) if j != pick]
     runs.keep([thetas[0], thetas[pick]])
     searched = pick < len(order)
-    return thetas[pick], {
+    return SearchResult(thetas[pick], tuple(thetas[j] for j in rivals),
+                        np.concatenate([profiles[j] - profiles[pick] for j in rivals]
+                                       or [profiles[pick][:0]]), {
         "search_gain": float(gain[pick]),
         "search_preference": float(preference[pick]),
         "search_best_preference": float(preference[1 : len(order)].max(initial=0.5)),
@@ -289,7 +306,7 @@ def search_theta(
         "search_pick": pick,
         "search_max_log_scale": float(np.abs(a_all[order[pick]]).max()) if searched else 0.0,
         "search_kept_incumbent": not searched,
-    }
+    })  # fmt: skip
 
 
 def refine(
@@ -306,6 +323,7 @@ def refine(
         return candidate
     if candidate.label_model is None:
         raise ValueError("policy='search' needs a candidate with a label model")
-    theta, report = search_theta(candidate.theta, candidate.label_model, runs,
-                                 SearchSettings.of(config), rng, incumbent)  # fmt: skip
-    return replace(candidate, theta=theta, fit={**candidate.fit, **report})
+    found = search_theta(candidate.theta, candidate.label_model, runs,
+                         SearchSettings.of(config), rng, incumbent)  # fmt: skip
+    return replace(candidate, theta=found.theta, rivals=found.rivals, decision=found.decision,
+                   fit={**candidate.fit, **found.report})  # fmt: skip

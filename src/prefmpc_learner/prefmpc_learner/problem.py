@@ -37,8 +37,8 @@ __all__ = [
 ]
 
 RECIPES = ("paper", "prefmpc")
-ACQUISITIONS = ("ud", "margin", "bald", "eer")
-QS_X0 = ("farthest", "uniform", "uncertain")
+ACQUISITIONS = ("ud", "margin", "bald", "eer", "decision")
+QS_X0 = ("farthest", "uniform", "uncertain", "decision")
 LABEL_MODELS = ("none", "profile", "monotone")
 POLICIES = ("fit", "search")
 AUTO = "auto"
@@ -77,13 +77,18 @@ class ALConfig:
     DARE when ``terminal`` is "dare"). ``diagonal`` is the paper recipe's option.
     ``acquisition`` is the pool score: "ud" (the paper's U x D^k, D^k by ``diversity``),
     "margin" (U alone: the pair the fit is least sure of), "bald" (expected information gain
-    under a bootstrap ensemble of ``ensemble`` fits) or "eer" (expected error reduction: the
-    pair whose label most lowers the expected entropy of the pool's labels); "bald" and "eer"
-    are prefmpc recipe only. ``bagging`` (prefmpc recipe): the MPC gets the mean of the
-    ``ensemble`` bootstrap fits' normalized (Q, R, P) instead of the fit on all labels.
+    under a bootstrap ensemble of ``ensemble`` fits), "eer" (expected error reduction: the
+    pair whose label most lowers the expected entropy of the pool's labels) or "decision"
+    (the same on the policy search's own comparisons, each theta it ran against its pick
+    from every search state: the pair that most sharpens the choice it just made); "bald",
+    "eer" and "decision" are prefmpc recipe only. ``bagging`` (prefmpc recipe): the MPC gets
+    the mean of the ``ensemble`` bootstrap fits' normalized (Q, R, P) instead of the fit on
+    all labels.
     ``qs_x0``: how query synthesis picks its state: "farthest" (eq:greedy_dist), "uniform"
-    (the ablation) or "uncertain" (the state and opponent of largest expected information gain
-    under the bootstrap ensemble, among ``qs_x0_candidates`` uniform states; prefmpc only).
+    (the ablation), "uncertain" (the state and opponent of largest expected information gain
+    under the bootstrap ensemble, among ``qs_x0_candidates`` uniform states; prefmpc only) or
+    "decision" (as "uncertain", with the policy search's rivals as opponents too, the pair
+    scored as by acquisition "decision": a duel of the published MPC with the ones it beat).
     ``label_model`` (prefmpc recipe): "profile" (the labels train a model of the answers,
     `prefmpc_learner.label_model`, with its ridge chosen from ``label_lams`` by CV; the cost is
     fitted to that model's probabilities on every simulated pair, labelled or not; the
@@ -180,6 +185,9 @@ class ALConfig:
             raise ValueError(
                 "eer on the cost fit is implemented for the diagonal ridge fit (penalty='ridge')"
             )
+        if "decision" in (self.acquisition, self.qs_x0) and self.policy != "search":
+            raise ValueError("acquisition or qs_x0 'decision' scores pairs by the policy "
+                             "search's comparisons: it needs policy='search'")  # fmt: skip
         if self.policy == "search" and self.label_model == "none":
             raise ValueError("policy='search' maximizes the label model's utility: it needs "
                              "a label model (profile or monotone)")  # fmt: skip

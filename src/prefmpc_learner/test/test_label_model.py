@@ -63,20 +63,33 @@ def test_cv_shrinks_more_when_the_labels_carry_less():
     assert fit_label_model(g, noisy, LAMS, folds).lam > fit_label_model(g, clean, LAMS, folds).lam
 
 
-def test_expected_error_reduction_follows_the_exact_refits():
+@pytest.mark.parametrize("targeted", [False, True])
+def test_expected_error_reduction_follows_the_exact_refits(targeted):
     g, y = _problem(50, 0.1, seed=3)
     gc, _ = _problem(10, 0.0, seed=4)
+    gt = _problem(30, 0.0, seed=6)[0] if targeted else gc  # the comparisons to be sure of
     model = fit_label_model(g, y, (5.0,), cv_folds(50, 5))
-    approx = model.expected_pool_entropy(gc)
-    X, Xc = g / model.scale, gc / model.scale
+    approx = model.expected_pool_entropy(gc, gt if targeted else None)
+    X, Xc, Xt = g / model.scale, gc / model.scale, gt / model.scale
     p = expit(Xc @ model.weights)
     exact = np.zeros(len(gc))
     for label, weight in ((1.0, p), (0.0, 1.0 - p)):
         for c in range(len(gc)):
             w, _, _ = _newton(np.vstack([X, Xc[c]]), np.append(y, label), model.lam)
-            exact[c] += weight[c] * label_entropy(Xc @ w).sum()
+            exact[c] += weight[c] * label_entropy(Xt @ w).sum()
     np.testing.assert_allclose(approx, exact, rtol=2e-2)
     assert np.argmin(approx) == np.argmin(exact)
+
+
+def test_targeted_error_reduction_asks_along_the_target():
+    g, y = _problem(50, 0.1, seed=3)
+    model = fit_label_model(g, y, (500.0,), cv_folds(50, 5))
+    direction = np.zeros(12)
+    direction[3] = 1.0
+    target = np.outer(np.linspace(0.2, 1.0, 8), direction)  # comparisons along one feature
+    along, across = 2.0 * direction, np.roll(2.0 * direction, 4)
+    score = model.expected_pool_entropy(np.stack([across, along]), target)
+    assert score[1] < score[0]  # the candidate along the target lowers its entropy more
 
 
 def test_laplace_draws_centre_on_the_fit_and_follow_the_generator():

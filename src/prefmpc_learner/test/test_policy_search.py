@@ -51,6 +51,11 @@ def _runs(x0s: np.ndarray) -> ExactRuns:
     return ExactRuns(PLANT, x0s, N, N)
 
 
+def _search(*args, **kw):
+    found = search_theta(*args, **kw)
+    return found.theta, found.report
+
+
 def test_batched_dare_is_scipys():
     rng = np.random.default_rng(0)
     Qs = np.stack([np.diag(10.0 ** rng.uniform(-2, 2, 6)) for _ in range(5)])
@@ -85,8 +90,8 @@ def test_the_model_tracks_the_mpc_where_inputs_saturate():
 
 def test_search_improves_on_the_fit_and_is_a_function_of_its_inputs():
     theta, model, x0s = _theta(q=1.0, r=10.0), _model(), _x0s(24)
-    got, report = search_theta(theta, model, _runs(x0s), _settings(), np.random.default_rng(5))
-    again, _ = search_theta(theta, model, _runs(x0s), _settings(), np.random.default_rng(5))
+    got, report = _search(theta, model, _runs(x0s), _settings(), np.random.default_rng(5))
+    again, _ = _search(theta, model, _runs(x0s), _settings(), np.random.default_rng(5))
     assert got == again
     assert report["search_gain"] > 0.0
     assert report["search_preference"] >= 0.6
@@ -101,19 +106,19 @@ def test_search_improves_on_the_fit_and_is_a_function_of_its_inputs():
 
 def test_search_keeps_the_fit_when_nothing_is_checked_or_nothing_is_better():
     theta, model, x0s = _theta(), _model(), _x0s(12)
-    kept, report = search_theta(theta, model, _runs(x0s), _settings(checked=0),
+    kept, report = _search(theta, model, _runs(x0s), _settings(checked=0),
                                 np.random.default_rng(0))  # fmt: skip
     assert kept is theta
     assert report["search_pick"] == 0
     # a label model that barely prefers anything: its best candidate is not preferred enough
     vague = _model(strength=1e-3)
-    kept, report = search_theta(_theta(r=10.0), vague, _runs(x0s), _settings(),
+    kept, report = _search(_theta(r=10.0), vague, _runs(x0s), _settings(),
                                 np.random.default_rng(0))  # fmt: skip
     assert report["search_pick"] == 0
     assert report["search_gain"] == 0.0
     assert 0.5 < report["search_best_preference"] < 0.6
     # the same search under the sharper model moves: the threshold is what held it back
-    _, report = search_theta(_theta(r=10.0), model, _runs(x0s), _settings(),
+    _, report = _search(_theta(r=10.0), model, _runs(x0s), _settings(),
                              np.random.default_rng(0))  # fmt: skip
     assert report["search_pick"] > 0
 
@@ -122,7 +127,7 @@ def test_the_incumbent_stays_while_the_model_prefers_it():
     model, x0s = _model(), _x0s(12)
     slow, good = _theta(q=1.0, r=10.0), _theta(q=3.0, r=0.05)
     narrow = _settings(radius=0.05)  # the search cannot get far from the slow fit
-    kept, report = search_theta(slow, model, _runs(x0s), narrow, np.random.default_rng(0),
+    kept, report = _search(slow, model, _runs(x0s), narrow, np.random.default_rng(0),
                                 incumbent=good)  # fmt: skip
     assert kept is good
     assert report["search_kept_incumbent"]
@@ -130,7 +135,7 @@ def test_the_incumbent_stays_while_the_model_prefers_it():
     assert report["search_gain"] > 0.0
     assert report["search_max_log_scale"] == 0.0
     # an incumbent the model likes less than the fit is dropped
-    dropped, report = search_theta(good, model, _runs(x0s), narrow, np.random.default_rng(0),
+    dropped, report = _search(good, model, _runs(x0s), narrow, np.random.default_rng(0),
                                    incumbent=slow)  # fmt: skip
     assert dropped is not slow
     assert not report["search_kept_incumbent"]
@@ -160,8 +165,8 @@ def test_kept_runs_change_nothing_and_save_the_fit_and_incumbent_runs(monkeypatc
     chained, incumbent = _runs(x0s), None
     for k in range(3):  # "full": one fit, each search's pick the next one's incumbent
         rng = np.random.default_rng(k)
-        got, report = search_theta(fit, model, chained, _settings(), rng, incumbent)
-        again, report_again = search_theta(fit, model, _runs(x0s), _settings(),
+        got, report = _search(fit, model, chained, _settings(), rng, incumbent)
+        again, report_again = _search(fit, model, _runs(x0s), _settings(),
                                            np.random.default_rng(k), incumbent)  # fmt: skip
         assert got == again
         assert report == report_again
@@ -173,3 +178,22 @@ def test_kept_runs_change_nothing_and_save_the_fit_and_incumbent_runs(monkeypatc
     chained_runs = 1 + 3 * checked
     assert len(calls) == fresh_runs + chained_runs
     assert sum(th is fit for th in calls) == 3 + 1
+
+
+def test_the_decision_is_every_rival_against_the_pick():
+    model, x0s = _model(), _x0s(12)
+    fit, incumbent = _theta(q=1.0, r=10.0), _theta(q=3.0, r=0.05)
+    settings = _settings()
+    found = search_theta(fit, model, _runs(x0s), settings, np.random.default_rng(0), incumbent)
+    assert len(found.rivals) == settings.checked + 1  # the fit, the checked, the incumbent
+    assert all(th is not found.theta for th in found.rivals)
+    assert any(th is fit for th in found.rivals) or found.theta is fit
+    prof = lambda th: profile(simulate_batch(PLANT, th, x0s, N, horizon=N).trajectories,  # noqa: E731
+                              PLANT.C)  # fmt: skip
+    expected = np.concatenate([prof(th) - prof(found.theta) for th in found.rivals])
+    np.testing.assert_allclose(found.decision, expected, atol=1e-9)
+    # the decision's mean logit per rival is the pick's mean utility gain over it
+    z = model.logit(found.decision).reshape(len(found.rivals), -1).mean(axis=1)
+    gains = np.array([utility(model, prof(found.theta)).mean() - utility(model, prof(th)).mean()
+                      for th in found.rivals])  # fmt: skip
+    np.testing.assert_allclose(z, gains, rtol=1e-9, atol=1e-12)
