@@ -158,6 +158,8 @@ ITERATION_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
     ("prefmpc", "pool", {"acquisition": "ud"}),
     ("prefmpc", "pool", {"acquisition": "margin"}),
     ("prefmpc", "qs", {"qs_x0": "farthest"}),
+    ("prefmpc", "pool", {"acquisition": "decision"}),
+    ("prefmpc", "qs", {"qs_x0": "decision"}),
 )
 
 
