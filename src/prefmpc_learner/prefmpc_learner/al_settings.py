@@ -17,7 +17,8 @@ DESCRIPTIONS = {
     "n_pool": "unlabelled pool pairs",
     "n_eval": "evaluation states",
     "iterations": "AL iterations M",
-    "n_k": "pairs labelled per iteration (n_k)",
+    "n_k": "pairs labelled per iteration (n_k; 0: none after D^0, every iteration still refits "
+    "and searches)",
     "horizon": "MPC prediction horizon N [steps]",
     "n_steps": "closed-loop steps of every episode",
     "diversity": "D^k of the acquisition: Dp+d, Dp, d, Dp*d or 1",

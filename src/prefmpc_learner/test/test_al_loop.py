@@ -174,6 +174,37 @@ def test_prefmpc_bald_and_uncertain_synthesis(plant):
     assert [h.theta for h in a["qs"].history] == [h.theta for h in b["qs"].history]
 
 
+def test_decision_scores_ask_about_the_search_and_duel_its_rivals(plant):
+    options = {"acquisition": "decision", "qs_x0": "decision", "qs_x0_candidates": 3}
+    cfg = ALConfig(**{**PREFMPC.__dict__, **options, "strategies": ("pool", "qs")})
+    a = run_direct(cfg, plant)
+    assert len(a["pool"].history) == cfg.iterations + 1
+    qs = a["qs"]
+    asked = [qs.pairs[i] for h in qs.history[1:] for i in h.pair_ids]
+    # each duel is the published MPC against an opponent from the same candidate state
+    for (opponent, state), (mpc, same) in asked:
+        assert state == same
+        assert state.startswith("qs/x")
+        assert mpc.startswith("qs/k")
+        assert opponent != mpc
+    # the rivals are queried, never kept as controllers of C^k
+    assert not any("/rival" in c for c in qs.controllers)
+    b = run_direct(cfg, plant)
+    assert [h.theta for h in a["qs"].history] == [h.theta for h in b["qs"].history]
+    assert [h.pair_ids for h in a["pool"].history] == [h.pair_ids for h in b["pool"].history]
+    for option in ({"acquisition": "decision"}, {"qs_x0": "decision"}):
+        with pytest.raises(ValueError, match="policy='search'"):
+            ALConfig(**option, policy="fit")
+
+
+def test_no_answers_after_d0_still_runs_every_search(plant):
+    cfg = ALConfig(**{**PREFMPC.__dict__, "n_k": 0, "strategies": ("random",)})
+    res = run_direct(cfg, plant)["random"]
+    assert [h.n_labels for h in res.history] == [cfg.n_initial] * (cfg.iterations + 1)
+    assert all(h.pair_ids == () for h in res.history[1:])
+    assert all("search_gain" in h.fit for h in res.history)
+
+
 def test_without_a_label_model_the_cost_is_fitted_to_the_labels(plant):
     cfg = ALConfig(**{**PREFMPC.__dict__, "label_model": "none", "policy": "auto",
                      "strategies": ("pool", "qs")})  # fmt: skip
