@@ -179,7 +179,17 @@ def test_decision_scores_ask_about_the_search_and_duel_its_rivals(plant):
     cfg = ALConfig(**{**PREFMPC.__dict__, **options, "strategies": ("pool", "qs")})
     a = run_direct(cfg, plant)
     assert len(a["pool"].history) == cfg.iterations + 1
-    qs = a["qs"]
+    problem = make_problem(cfg, plant, np.random.default_rng(0))
+    runs: dict = {}
+    qs = drive(ALLoop(problem, "qs", cfg, np.random.default_rng(1)),
+               BatchSimulator(plant, cfg.horizon), PreferenceFunction(plant.C), runs)  # fmt: skip
+    # every candidate state ran the search's rivals of the published MPC: the fit and the
+    # checked candidates, but the pick (and the incumbent from the second search on)
+    for h in qs.history[:-1]:
+        k = h.iteration + 1
+        rivals = {c for c, s in runs if c.startswith(f"{h.controller_id}/rival")
+                  and s.startswith(f"qs/x{k}c")}  # fmt: skip
+        assert len(rivals) == cfg.search_checked + (k > 1)
     asked = [qs.pairs[i] for h in qs.history[1:] for i in h.pair_ids]
     # each duel is the published MPC against an opponent from the same candidate state
     for (opponent, state), (mpc, same) in asked:
