@@ -286,13 +286,13 @@ def search_theta(
               for i in order]  # fmt: skip
     if incumbent is not None:
         thetas.append(incumbent)
-    per_state = [utility(model, prof) for prof in runs.profiles(thetas)]
+    profiles = runs.profiles(thetas)
+    per_state = [utility(model, prof) for prof in profiles]
     diff = np.stack(per_state) - per_state[0]  # log-odds of each run against the fit's
     gain, preference = diff.mean(axis=1), expit(diff).mean(axis=1)
     admissible = np.where(preference >= settings.preference, gain, -np.inf)
     admissible[0] = 0.0
     pick = int(np.argmax(admissible))  # the first maximum: the fit on ties
-    profiles = runs.profiles(thetas)
     rivals = [j for j in range(len(thetas)) if j != pick]
     runs.keep([thetas[0], thetas[pick]])
     searched = pick < len(order)

@@ -83,13 +83,17 @@ def test_expected_error_reduction_follows_the_exact_refits(targeted):
 
 def test_targeted_error_reduction_asks_along_the_target():
     g, y = _problem(50, 0.1, seed=3)
-    model = fit_label_model(g, y, (500.0,), cv_folds(50, 5))
-    direction = np.zeros(12)
-    direction[3] = 1.0
-    target = np.outer(np.linspace(0.2, 1.0, 8), direction)  # comparisons along one feature
-    along, across = 2.0 * direction, np.roll(2.0 * direction, 4)
-    score = model.expected_pool_entropy(np.stack([across, along]), target)
-    assert score[1] < score[0]  # the candidate along the target lowers its entropy more
+    model = fit_label_model(g, y, (0.5,), cv_folds(50, 5))
+    untargeted_prefers_along = []
+    for axis in range(12):
+        direction = np.eye(12)[axis]
+        target = np.outer(np.linspace(0.2, 1.0, 8), direction)  # comparisons along one feature
+        candidates = np.stack([np.roll(2.0 * direction, 4), 2.0 * direction])  # across, along
+        score = model.expected_pool_entropy(candidates, target)
+        assert score[1] < score[0]  # the candidate along the target lowers its entropy more
+        own = model.expected_pool_entropy(candidates)
+        untargeted_prefers_along.append(own[1] < own[0])
+    assert not all(untargeted_prefers_along)  # the target, not the candidates, decided it
 
 
 def test_laplace_draws_centre_on_the_fit_and_follow_the_generator():
