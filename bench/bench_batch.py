@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from timing import Figure  # noqa: E402
 
-from prefmpc_learner.strategies import random_diagonal_theta  # noqa: E402
+from prefmpc_learner.loop.problem import random_diagonal_theta  # noqa: E402
 from prefmpc_learner.trajectory import simulate  # noqa: E402
 from prefmpc_mpc import MPC, Theta  # noqa: E402
 from prefmpc_mpc.batch import BatchMPC  # noqa: E402

@@ -1,4 +1,4 @@
-"""Benchmark of `prefmpc_learner.convex_fit` (eq:learn:prob, full PSD Q, R, P) vs CVXPY + Clarabel.
+"""Benchmark of `prefmpc_learner.fit.convex_fit` (eq:learn:prob, full PSD Q, R, P) vs CVXPY + Clarabel.
 
 Run ``.venv/bin/python bench/bench_fit.py [--quick]``. At 40 and 300 labels of the paper's
 oscillating masses: one certified fit, and one AL iteration's fitting work (a K = 30
@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from timing import Figure, median_time, table
 
-from prefmpc_learner.convex_fit import fit, fit_many
-from prefmpc_learner.surrogate import features
+from prefmpc_learner.fit.convex_fit import fit, fit_many
+from prefmpc_learner.fit.surrogate import features
 from prefmpc_learner.trajectory import Trajectory, simulate
 from prefmpc_plant.model import plant_by_name
 

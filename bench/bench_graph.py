@@ -126,7 +126,7 @@ def direct_rate(n_episodes: int) -> float:
     """Closed-loop steps per second of the core's `simulate` with the MPC (no ROS)."""
     import numpy as np
 
-    from prefmpc_learner.strategies import random_diagonal_theta
+    from prefmpc_learner.loop.problem import random_diagonal_theta
     from prefmpc_learner.trajectory import simulate
     from prefmpc_mpc.mpc import MPC
     from prefmpc_plant.model import oscillating_masses

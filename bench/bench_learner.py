@@ -15,14 +15,16 @@ import numpy as np
 from scipy.optimize import minimize
 from timing import median_time
 
-from prefmpc_learner.al_loop import ALLoop
-from prefmpc_learner.direct import BatchSimulator, run_direct
-from prefmpc_learner.loop_io import LabelRequest
-from prefmpc_learner.peer_loops import label_budget, make_loop
-from prefmpc_learner.preference import PreferenceFunction
-from prefmpc_learner.problem import ALConfig, make_problem
-from prefmpc_learner.strategies import PEER_STRATEGIES
-from prefmpc_learner.surrogate import Layout, PreferenceSurrogate, features, params_to_weights
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.fit.surrogate import Layout, PreferenceSurrogate, features, params_to_weights
+from prefmpc_learner.labellers.paper import PreferenceFunction
+from prefmpc_learner.loop.al_loop import ALLoop
+from prefmpc_learner.loop.drive import BatchSimulator, run_direct
+from prefmpc_learner.loop.make import make_loop
+from prefmpc_learner.loop.problem import make_problem
+from prefmpc_learner.loop.requests import LabelRequest
+from prefmpc_learner.loop.selection import PEER_STRATEGIES
+from prefmpc_learner.peers.peer_loop import label_budget
 from prefmpc_learner.trajectory import simulate
 from prefmpc_mpc.mpc import MPC
 from prefmpc_plant.model import oscillating_masses
@@ -31,16 +33,16 @@ from prefmpc_plant.model import oscillating_masses
 def _dataset(n: int, seed: int = 0):
     """n labeled pairs of the paper's setup (C^0 controllers, uniform x0), as features."""
     plant = oscillating_masses()
-    cfg = ALConfig(n_initial=n, n_pool=0)
+    cfg = ALConfig.flat(n_initial=n, n_pool=0)
     problem = make_problem(cfg, plant, np.random.default_rng(seed))
-    mpc = MPC(plant, problem.controllers["c0"], horizon=cfg.horizon)
+    mpc = MPC(plant, problem.controllers["c0"], horizon=cfg.sizes.horizon)
     oracle = PreferenceFunction(plant.C)
     fT, fS, y = [], [], []
     for (ca, sa), (cb, sb) in problem.initial_pairs:
         mpc.set_theta(problem.controllers[ca])
-        a = simulate(plant, mpc, problem.states[sa], cfg.n_steps)
+        a = simulate(plant, mpc, problem.states[sa], cfg.sizes.n_steps)
         mpc.set_theta(problem.controllers[cb])
-        b = simulate(plant, mpc, problem.states[sb], cfg.n_steps)
+        b = simulate(plant, mpc, problem.states[sb], cfg.sizes.n_steps)
         fT.append(features(a))
         fS.append(features(b))
         y.append(oracle(a, b))
@@ -116,8 +118,8 @@ def bench_certified_fit() -> dict[str, float]:
     CVXPY + Clarabel (the baseline)."""
     import cvxpy as cp
 
-    from prefmpc_learner.diagonal_fit import diagonal_columns, fit_many
-    from prefmpc_learner.recipes import scaled_rho
+    from prefmpc_learner.fit.diagonal_fit import diagonal_columns, fit_many
+    from prefmpc_learner.fit.prefmpc_fit import scaled_rho
 
     out: dict[str, float] = {}
     config = ALConfig()
@@ -125,7 +127,7 @@ def bench_certified_fit() -> dict[str, float]:
     for n in (40, 300):
         fT, fS, y = _dataset(n)
         rho = scaled_rho(config, fT, fS, nu=2)
-        boot = rng.multinomial(n, np.full(n, 1.0 / n), size=config.ensemble).astype(float)
+        boot = rng.multinomial(n, np.full(n, 1.0 / n), size=config.fit.ensemble).astype(float)
         W = np.vstack([np.ones((1, n)), boot])
         fit_many(fT, fS, y, W, rho, nu=2)  # warm-up
         fits = []
@@ -176,9 +178,9 @@ def bench_iteration(runs=ITERATION_RUNS) -> dict[str, float]:
     oracle = PreferenceFunction(plant.C)
     out: dict[str, float] = {}
     for recipe, strategy, options in runs:
-        cfg = ALConfig(iterations=3, recipe=recipe, **options)
+        cfg = ALConfig.flat(iterations=3, recipe=recipe, **options)
         problem = make_problem(cfg, plant, np.random.default_rng(0))
-        simulator = BatchSimulator(plant, cfg.horizon)
+        simulator = BatchSimulator(plant, cfg.sizes.horizon)
         cache: dict = {}
         times = []
         for rep in range(3):
@@ -209,7 +211,7 @@ def bench_peer_labels(strategies=PEER_STRATEGIES) -> dict[str, float]:
     for strategy in strategies:
         for rep in range(2):
             loop = make_loop(problem, strategy, cfg, np.random.default_rng(rep))
-            simulator = BatchSimulator(plant, cfg.horizon)
+            simulator = BatchSimulator(plant, cfg.sizes.horizon)
             cache: dict = {}
             times: list[float] = []
             while (request := loop.next_request()) is not None:

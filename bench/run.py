@@ -14,10 +14,10 @@ Sections (``--only`` takes a comma-separated subset, in this order):
 * ``iteration``: one AL iteration (label in to next query ready) per recipe and strategy
   (`bench_learner.bench_iteration`), and the peers' time per label, mean over a 40-label run
   (`bench_learner.bench_peer_labels`), beside prefmpc's random sampling of the same run.
-* ``seed``: one whole seed: `prefmpc_learner.experiment_seed.run_seed` (both recipes, every
+* ``seed``: one whole seed: `prefmpc_learner.experiment.seed.run_seed` (both recipes, every
   run, best C^0, test evaluation) in a fresh process set up as an experiment worker, with JAX's
   compilation cache warm vs empty (the baseline: the seed with its compilation), both in a new
-  temporary cache directory; and `run_direct(ALConfig(seed=s))` with the batched simulator vs
+  temporary cache directory; and `run_direct(ALConfig.flat(seed=s))` with the batched simulator vs
   the per-step MPC (the baseline; skipped with ``--quick``).
 * ``seeds``: the default experiment on 10 and on 20 seeds, 2 processes (`run_experiment`,
   spawn, each in a fresh process of its own; 2 and 4 seeds with ``--quick``) vs the same seeds
@@ -210,8 +210,8 @@ def section_iteration(raw: dict[str, Any], quick: bool) -> list[Figure]:
 
 SEED_CALL = """
 import json, resource, time
-from prefmpc_learner.experiment_config import ExperimentConfig
-from prefmpc_learner.experiment_seed import run_seed
+from prefmpc_learner.experiment.config import ExperimentConfig
+from prefmpc_learner.experiment.seed import run_seed
 t0 = time.perf_counter()
 doc = run_seed(ExperimentConfig(seeds=({seed},)), {seed})
 t = time.perf_counter() - t0
@@ -222,10 +222,10 @@ print(json.dumps({{"wall_s": t, "peak_mib": peak, "timing": doc["timing"]}}))
 
 def run_seed_process(seed: int, cache_dir: str) -> dict[str, Any]:
     """`run_seed` timed in a fresh process set up as an experiment worker (one thread per pool,
-    `prefmpc_learner._procenv.THREAD_ENV`) with JAX's compilation cache in ``cache_dir``."""
+    `prefmpc_learner.experiment._procenv.THREAD_ENV`) with JAX's compilation cache in ``cache_dir``."""
     import subprocess
 
-    from prefmpc_learner._procenv import THREAD_ENV
+    from prefmpc_learner.experiment._procenv import THREAD_ENV
 
     env = {**os.environ, **THREAD_ENV, "JAX_COMPILATION_CACHE_DIR": cache_dir}
     out = subprocess.run(
@@ -238,8 +238,8 @@ def run_seed_process(seed: int, cache_dir: str) -> dict[str, Any]:
 def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
     import tempfile
 
-    from prefmpc_learner.direct import BatchSimulator, run_direct
-    from prefmpc_learner.problem import ALConfig
+    from prefmpc_learner.config.al_config import ALConfig
+    from prefmpc_learner.loop.drive import BatchSimulator, run_direct
     from prefmpc_plant.model import oscillating_masses
 
     seed = 0
@@ -260,7 +260,7 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
         )
     ]
     plant = oscillating_masses()
-    cfg = ALConfig(seed=seed)
+    cfg = ALConfig.flat(seed=seed)
     _, t_batch = timed(lambda: run_direct(cfg, plant, simulator=BatchSimulator(plant, 30)))
     t_step = None
     if not quick:
@@ -280,8 +280,8 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
 
 SEEDS_CALL = """
 import json, resource, time
-from prefmpc_learner.experiment import run_experiment
-from prefmpc_learner.experiment_config import ExperimentConfig
+from prefmpc_learner.experiment.driver import run_experiment
+from prefmpc_learner.experiment.config import ExperimentConfig
 t0 = time.perf_counter()
 doc = run_experiment(ExperimentConfig(seeds=tuple(range({n}))), jobs={jobs}, progress=False)
 t = time.perf_counter() - t0

@@ -15,8 +15,8 @@ from rosbags.highlevel import AnyReader
 from prefmpc_bringup.graph_run import RunSettings, run_in_process, run_in_processes
 from prefmpc_bringup.typestore import rosbags_type
 from prefmpc_common import names
-from prefmpc_learner.direct import run_direct
-from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.config.al_config import ALConfig, FitConfig, SizesConfig
+from prefmpc_learner.loop.drive import run_direct
 from prefmpc_plant.model import oscillating_masses
 
 SIZES = {"iterations": 2, "n_pool": 12, "n_initial": 5, "n_eval": 3, "n_controllers": 4}
@@ -41,7 +41,7 @@ def pool_run(tmp_path_factory):
 
 
 def direct(strategy: str, **options):
-    config = ALConfig(**SIZES, **options, strategies=(strategy,))
+    config = ALConfig.flat(**SIZES, **options, strategies=(strategy,))
     return run_direct(config, oscillating_masses())[strategy]
 
 
@@ -85,7 +85,7 @@ def test_every_recipe_and_strategy_through_the_graph_equals_the_direct_simulatio
 ):
     summary = run_in_process(settings(tmp_path, strategy, **options), lambda status: None)
     assert_same_run(summary, direct(strategy, **options))
-    assert summary["config"]["recipe"] == options.get("recipe", ALConfig.recipe)
+    assert summary["config"]["recipe"] == options.get("recipe", FitConfig.recipe)
     assert all(h["stability"]["spectral_radius"] >= 0.0 for h in summary["history"])
 
 
@@ -114,7 +114,7 @@ def test_graph_in_separate_processes_completes_the_same_run(tmp_path, pool_run):
     labels = [json.loads(line) for line in (tmp_path / "labels.jsonl").read_text().splitlines()]
     assert len(labels) == summary["metrics"]["n_labels"]
     assert set(summary["parameters"]) == {"plant", "mpc", "oracle", "recorder", "learner"}
-    assert summary["parameters"]["mpc"]["horizon"] == ALConfig.horizon
+    assert summary["parameters"]["mpc"]["horizon"] == SizesConfig.horizon
 
 
 def read_bag(folder):

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 from rclpy.parameter import Parameter
 
-from prefmpc_learner.direct import run_direct
+from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.learner_node import LearnerNode
+from prefmpc_learner.loop.drive import run_direct
 from prefmpc_learner.oracle_node import OracleNode
-from prefmpc_learner.problem import ALConfig
 from prefmpc_mpc.mpc_node import MPCNode
 from prefmpc_plant.model import oscillating_masses
 from prefmpc_plant.plant_node import PlantNode
@@ -45,7 +45,7 @@ def test_spoiled_episodes_are_rerun_and_the_run_is_unchanged(ros_context, execut
     summary = learner.done.result()
 
     assert summary["counts"]["reruns"] == 2
-    direct = run_direct(ALConfig(**SIZES, strategies=("pool",)), oscillating_masses())["pool"]
+    direct = run_direct(ALConfig.flat(**SIZES, strategies=("pool",)), oscillating_masses())["pool"]
     assert [h["pair_ids"] for h in summary["history"]] == [list(h.pair_ids) for h in direct.history]
     for name in "QRP":
         np.testing.assert_array_equal(summary["theta"][name], getattr(direct.final.theta, name))

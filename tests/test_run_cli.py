@@ -47,8 +47,8 @@ def test_the_plants_old_horizon_parameter_is_refused_with_its_new_name(tmp_path)
 def test_every_alconfig_field_is_a_flag_and_a_described_parameter():
     import dataclasses
 
-    from prefmpc_learner.al_settings import AL_SETTINGS, DESCRIPTIONS
-    from prefmpc_learner.problem import ALConfig
+    from prefmpc_learner.config.al_config import ALConfig
+    from prefmpc_learner.config.settings import AL_SETTINGS, DESCRIPTIONS
 
     names = {f.name for f in dataclasses.fields(ALConfig)} - {"strategies"}
     assert {s.name for s in AL_SETTINGS} == names
@@ -67,7 +67,7 @@ def test_the_light_subcommands_start_without_jax():
         "import sys\n"
         "from prefmpc_bringup.cli import build_parser\n"
         "build_parser(['label', '--list'])\n"
-        "print('jax' in sys.modules, 'prefmpc_learner.experiment' in sys.modules)\n"
+        "print('jax' in sys.modules, 'prefmpc_learner.experiment.driver' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False False"

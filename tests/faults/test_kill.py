@@ -199,8 +199,8 @@ class ScriptedPerson:
         import rclpy
 
         from prefmpc_common import names, qos
+        from prefmpc_learner.labellers.paper import PreferenceFunction
         from prefmpc_learner.metrics import EPS
-        from prefmpc_learner.preference import PreferenceFunction
         from prefmpc_msgs.msg import PendingSet
         from prefmpc_msgs.srv import Answer
         from prefmpc_plant.model import DEFAULT_PLANT, make_plant

@@ -23,7 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "one complete recording (for rosbags too) from bags that a killed recorder left",
     ),
     "experiment": (
-        "prefmpc_learner.experiment_cli",
+        "prefmpc_learner.experiment.cli",
         "the paper's comparison over many seeds, straight on the core (no graph)",
     ),
 }

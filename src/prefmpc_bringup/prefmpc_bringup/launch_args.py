@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 
 from prefmpc_common.names import RECORDED_TOPICS
-from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
+from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 
 
 def learner_arguments() -> list[tuple[str, str]]:

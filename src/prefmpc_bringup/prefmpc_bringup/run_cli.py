@@ -16,7 +16,7 @@ import yaml
 
 from prefmpc_bringup.params_file import ALL_NODES, check_renamed, default_params_file, sections
 from prefmpc_common.config import add_flags, given
-from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, FLAGS, GRAPH_STRATEGIES
+from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, FLAGS, GRAPH_STRATEGIES
 
 RUN_FILE = "run.json"  # the options of a run, for --resume
 SAVED = ("processes", "params", "labeler", "no_record", "executor", "parameter_services",

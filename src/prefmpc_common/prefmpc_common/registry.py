@@ -55,12 +55,14 @@ def load_path(path: str, kind: str = "object") -> Any:
 
 @dataclass(frozen=True)
 class Entry:
-    """One registered name: what it loads (``target``, ``"package.module:attribute"``) and a
-    one-line ``summary`` for help texts."""
+    """One registered name: what it loads (``target``, ``"package.module:attribute"``), a
+    one-line ``summary`` for help texts and ``tags``: facts about it that a caller reads
+    without importing it (e.g. a strategy that is a "peer")."""
 
     name: str
     target: str
     summary: str
+    tags: frozenset[str] = frozenset()
 
 
 class Registry:
@@ -68,16 +70,18 @@ class Registry:
 
     Args:
         kind: what the names are, for messages ("strategy", "plant", ...).
-        entries: (name, target, summary) of the built-ins.
+        entries: (name, target, summary) or (name, target, summary, tags) of the built-ins.
     """
 
-    def __init__(self, kind: str, entries: Iterable[tuple[str, str, str]] = ()) -> None:
+    def __init__(self, kind: str, entries: Iterable[tuple[Any, ...]] = ()) -> None:
         self.kind = kind
         self._entries: dict[str, Entry] = {}
-        for name, target, summary in entries:
-            self.register(name, target, summary)
+        for entry in entries:
+            self.register(*entry)
 
-    def register(self, name: str, target: str, summary: str = "") -> None:
+    def register(
+        self, name: str, target: str, summary: str = "", tags: Iterable[str] = ()
+    ) -> None:
         """Add ``name`` for ``target`` (``"package.module:attribute"``); a name is registered
         once (a second registration of the same name is an error: two meanings)."""
         if not name or ":" in name or "," in name or name != name.strip():
@@ -86,11 +90,16 @@ class Registry:
             raise RegistryError(f"{self.kind} {name!r} is registered already")
         if not is_import_path(target):
             raise RegistryError(f"{self.kind} {name!r}: target {target!r} is no import path")
-        self._entries[name] = Entry(name, target, summary)
+        self._entries[name] = Entry(name, target, summary, frozenset(tags))
 
-    def names(self) -> tuple[str, ...]:
-        """The registered names, in registration order."""
-        return tuple(self._entries)
+    def names(self, tagged: str | None = None, untagged: str | None = None) -> tuple[str, ...]:
+        """The registered names, in registration order; those with the tag ``tagged`` and
+        without the tag ``untagged`` when given."""
+        return tuple(
+            e.name
+            for e in self._entries.values()
+            if (tagged is None or tagged in e.tags) and (untagged is None or untagged not in e.tags)
+        )
 
     def __contains__(self, name: object) -> bool:
         return name in self._entries

@@ -63,3 +63,10 @@ def test_a_name_registers_once_with_a_valid_target():
         reg.register("tau", "math.tau")
     with pytest.raises(RegistryError, match="no ':' or ','"):
         reg.register("a,b", "math:tau")
+
+
+def test_tags_select_names_without_importing():
+    reg = Registry("widget", [("a", "no_such_pkg.m:x", "", ("slow",)), ("b", "math:pi", "")])
+    assert reg.names(tagged="slow") == ("a",)
+    assert reg.names(untagged="slow") == ("b",)
+    assert reg.entry("a").tags == frozenset({"slow"})

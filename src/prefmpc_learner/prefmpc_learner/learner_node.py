@@ -32,17 +32,18 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future, Task
 
 from prefmpc_common import names, qos
-from prefmpc_common.config import as_dict
 from prefmpc_common.durable_log import DurableLog
 from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import interrupt_once, quiet_cleanup
-from prefmpc_learner.al_settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
+from prefmpc_learner.jsonio import jsonable
+from prefmpc_learner.registries import STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
-from prefmpc_learner.loop_io import IterationRecord, SimTask, SimulateRequest
+from prefmpc_learner.loop.make import make_loop
+from prefmpc_learner.loop.problem import split_generators
+from prefmpc_learner.loop.requests import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
-from prefmpc_learner.peer_loops import label_budget, make_loop
-from prefmpc_learner.problem import ALConfig, split_generators
-from prefmpc_learner.strategies import PEER_STRATEGIES
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Episode, LearnerStatus, ObjectiveParams
@@ -85,7 +86,7 @@ def summary_dict(
             "unstable_thetas": sum(not h.stability["stable"] for h in history),
         },
         "history": [record.as_dict() for record in history],
-        "config": as_dict(config),
+        "config": jsonable(config.to_flat()),
         **extra,
     }
 
@@ -104,8 +105,11 @@ class LearnerNode(GraphNode):
     def __init__(self, **kwargs) -> None:
         super().__init__("learner", **kwargs)
         p = self.declare_parameter
-        self.strategy = self.declare("strategy", DEFAULT_STRATEGY, f"one of {GRAPH_STRATEGIES}")
-        if self.strategy not in GRAPH_STRATEGIES:
+        self.strategy = self.declare(
+            "strategy", DEFAULT_STRATEGY, f"one of {GRAPH_STRATEGIES} or package.module:Class"
+        )
+        strategy = STRATEGIES.load(self.strategy)
+        if not getattr(strategy, "in_graph", True):
             raise ValueError(f"strategy must be one of {GRAPH_STRATEGIES}, got {self.strategy!r}")
         self.config = self.declare_dataclass(ALConfig, AL_SETTINGS, strategies=(self.strategy,))
         plant_config = self.declare_dataclass(PlantConfig, PLANT_SETTINGS)
@@ -127,12 +131,13 @@ class LearnerNode(GraphNode):
         ).value
 
         self.plant = plant_config.plant()
-        rng = np.random.default_rng(self.config.seed)
+        rng = np.random.default_rng(self.config.sizes.seed)
         problem, generators = split_generators(self.config, self.plant, rng)
         self.loop = make_loop(problem, self.strategy, self.config, generators[self.strategy])
         # history entries to come: one per iteration, or a peer's one per label
-        peer = self.strategy in PEER_STRATEGIES
-        self.steps = label_budget(self.config) if peer else self.config.iterations
+        peer = getattr(strategy, "peer", False)
+        sizes = self.config.sizes
+        self.steps = sizes.label_budget if peer else sizes.iterations
         self.output = Path(output) if output else None
         self.labels = DurableLog(self.output / "labels.jsonl") if self.output else None
         if resume and self.labels is None:
@@ -362,7 +367,7 @@ class LearnerNode(GraphNode):
     async def ask(self, task) -> float:
         """The label of one pair from the labeller, stored durably before it is returned."""
         first, second = self.loop.trajectory(task.first), self.loop.trajectory(task.second)
-        query_id = f"{self.strategy}/seed{self.config.seed}/pair{task.pair_id}"
+        query_id = f"{self.strategy}/seed{self.config.sizes.seed}/pair{task.pair_id}"
         if (stored := self.stored_labels.pop(query_id, None)) is not None:
             return self.reuse_label(task, stored)
         request = Compare.Request(

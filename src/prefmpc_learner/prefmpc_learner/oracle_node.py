@@ -19,9 +19,9 @@ from prefmpc_common import names, qos
 from prefmpc_common.messages import duration_message
 from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import spin_node
+from prefmpc_learner.labellers.paper import PreferenceFunction
 from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
 from prefmpc_learner.metrics import EPS
-from prefmpc_learner.preference import PreferenceFunction
 from prefmpc_msgs.srv import Compare
 from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 

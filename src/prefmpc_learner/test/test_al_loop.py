@@ -1,18 +1,19 @@
-"""Tests of prefmpc_learner.al_loop (the ask/tell loop) and prefmpc_learner.direct."""
+"""Tests of prefmpc_learner.loop.al_loop (the ask/tell loop) and prefmpc_learner.loop.drive."""
 
 import numpy as np
 import pytest
 
-from prefmpc_learner.al_loop import ALLoop
-from prefmpc_learner.direct import BatchSimulator, StepSimulator, drive, run_direct
-from prefmpc_learner.loop_io import LabelRequest, SimTask, SimulateRequest
-from prefmpc_learner.preference import PreferenceFunction
-from prefmpc_learner.problem import ALConfig, make_problem
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.labellers.paper import PreferenceFunction
+from prefmpc_learner.loop.al_loop import ALLoop
+from prefmpc_learner.loop.drive import BatchSimulator, StepSimulator, drive, run_direct
+from prefmpc_learner.loop.problem import make_problem
+from prefmpc_learner.loop.requests import LabelRequest, SimTask, SimulateRequest
 from prefmpc_mpc import batch as batch_module
 from prefmpc_mpc.mpc import MPC
 from prefmpc_plant.model import oscillating_masses
 
-SMALL = ALConfig(
+SMALL = ALConfig.flat(
     n_controllers=4,
     n_initial=6,
     n_pool=8,
@@ -44,7 +45,7 @@ def _summary(results):
 
 def test_run_direct_is_reproducible_and_complete(plant):
     a = run_direct(SMALL, plant)
-    b = run_direct(SMALL, plant, np.random.default_rng(SMALL.seed))
+    b = run_direct(SMALL, plant, np.random.default_rng(SMALL.sizes.seed))
     assert _summary(a) == _summary(b)
     assert set(a) == {"random", "pool", "qs", "full"}
     for name in ("random", "pool", "qs"):
@@ -64,7 +65,7 @@ def test_run_direct_is_reproducible_and_complete(plant):
     qs = a["qs"]
     assert {h.controller_id for h in qs.history[1:]} <= set(qs.controllers)
     assert len(qs.pairs) == 8
-    c = run_direct(SMALL.__class__(**{**SMALL.__dict__, "seed": 1}), plant)
+    c = run_direct(SMALL.replace(seed=1), plant)
     assert _summary(c) != _summary(a)
 
 
@@ -73,14 +74,14 @@ def test_ask_tell_protocol(plant):
     loop = ALLoop(problem, "pool", SMALL, np.random.default_rng(1))
     req = loop.next_request()
     assert isinstance(req, SimulateRequest)
-    assert len(req.tasks) == 2 * (SMALL.n_initial + SMALL.n_pool)
+    assert len(req.tasks) == 2 * (SMALL.sizes.n_initial + SMALL.sizes.n_pool)
     assert {t.key[1] for t in req.tasks} == {f"x{i}" for i in range(14)}
     with pytest.raises(KeyError):
         loop.tell_label(0, 1.0)
     # answering part of a request leaves exactly the rest outstanding
     from prefmpc_learner.trajectory import simulate
 
-    mpc = MPC(plant, problem.controllers["c0"], horizon=SMALL.horizon)
+    mpc = MPC(plant, problem.controllers["c0"], horizon=SMALL.sizes.horizon)
     first = req.tasks[0]
     mpc.set_theta(first.theta)
     loop.tell_trajectory(first.key, simulate(plant, mpc, first.x0, first.n_steps))
@@ -92,7 +93,7 @@ def test_ask_tell_protocol(plant):
         loop.tell_trajectory(task.key, simulate(plant, mpc, task.x0, task.n_steps))
     req = loop.next_request()
     assert isinstance(req, LabelRequest)
-    assert [t.pair_id for t in req.tasks] == list(range(SMALL.n_initial))
+    assert [t.pair_id for t in req.tasks] == list(range(SMALL.sizes.n_initial))
     with pytest.raises(ValueError, match="label"):
         loop.tell_label(0, 2.0)
     for task in req.tasks:
@@ -104,11 +105,11 @@ def test_ask_tell_protocol(plant):
     res = drive(loop, StepSimulator(plant, mpc), PreferenceFunction(plant.C))
     assert loop.done
     assert loop.next_request() is None
-    assert len(res.history) == SMALL.iterations + 1
+    assert len(res.history) == SMALL.sizes.iterations + 1
 
 
-PREFMPC = ALConfig(
-    **{**SMALL.__dict__, "recipe": "prefmpc", "acquisition": "auto", "qs_x0": "auto",
+PREFMPC = ALConfig.flat(
+    **{**SMALL.to_flat(), "recipe": "prefmpc", "acquisition": "auto", "qs_x0": "auto",
        "label_model": "auto", "policy": "auto", "rho_grid": (1e-3, 1e-1), "ensemble": 4,
        "qs_x0_candidates": 3, "search_rounds": 2, "search_population": 6, "search_states": 8}
 )  # fmt: skip
@@ -116,7 +117,7 @@ PREFMPC = ALConfig(
 
 @pytest.mark.parametrize("rule", ["scaled", "cv"])
 def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
-    config = ALConfig(**{**PREFMPC.__dict__, "rho_rule": rule})
+    config = ALConfig.flat(**{**PREFMPC.to_flat(), "rho_rule": rule})
     a = run_direct(config, plant)
     for name, res in a.items():
         for h in res.history:
@@ -125,21 +126,21 @@ def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
             assert h.fit["rho_rule"] == rule
             assert h.fit["worst_rel_gap"] <= 1e-6
             assert h.fit["bagged"]  # one fit (scaled) or the grid (cv), and the ensemble
-            assert (h.fit["n_fits"] == 1 + config.ensemble) == (rule == "scaled")
-            assert (h.fit["rho"] in PREFMPC.rho_grid) == (rule == "cv")
+            assert (h.fit["n_fits"] == 1 + config.fit.ensemble) == (rule == "scaled")
+            assert (h.fit["rho"] in PREFMPC.fit.rho_grid) == (rule == "cv")
             assert h.stability["stable"], (name, h.iteration, h.stability)
             assert h.stability["spectral_radius"] < 1.0
             # the cost is distilled from the label model on every simulated pair: the pool's
             # (QS: the pool's and its own)
             assert h.fit["label_model_distance_bound"] <= 1e-9
-            assert h.fit["label_model_lam"] in config.label_lams
+            assert h.fit["label_model_lam"] in config.fit.label_lams
             own = h.iteration if name == "qs" else 0
-            assert h.fit["n_rows"] == config.n_initial + config.n_pool + own
+            assert h.fit["n_rows"] == config.sizes.n_initial + config.sizes.n_pool + own
             # the policy search's theta, never below the fit's at its confidence
             assert h.fit["search_gain"] >= 0.0
             assert h.fit["search_candidates"] == 1 + 2 * 6
     # label-only: other evaluation states change what is reported, never what is learned
-    other = ALConfig(**{**config.__dict__, "n_eval": 5})
+    other = ALConfig.flat(**{**config.to_flat(), "n_eval": 5})
     b = run_direct(other, plant)
     for name in a:
         assert [h.theta for h in a[name].history] == [h.theta for h in b[name].history]
@@ -147,8 +148,8 @@ def test_prefmpc_recipe_is_certified_stable_and_label_only(plant, rule):
 
 
 def test_the_policy_changes_the_theta_not_the_random_picks(plant):
-    cfg = ALConfig(**{**PREFMPC.__dict__, "strategies": ("random", "full")})
-    fit = run_direct(ALConfig(**{**cfg.__dict__, "policy": "fit"}), plant)
+    cfg = ALConfig.flat(**{**PREFMPC.to_flat(), "strategies": ("random", "full")})
+    fit = run_direct(ALConfig.flat(**{**cfg.to_flat(), "policy": "fit"}), plant)
     search = run_direct(cfg, plant)
     assert [h.pair_ids for h in fit["random"].history] == [
         h.pair_ids for h in search["random"].history
@@ -164,9 +165,9 @@ def test_the_policy_changes_the_theta_not_the_random_picks(plant):
 
 def test_prefmpc_bald_and_uncertain_synthesis(plant):
     options = {"acquisition": "bald", "qs_x0": "uncertain", "ensemble": 4, "qs_x0_candidates": 3}
-    cfg = ALConfig(**{**PREFMPC.__dict__, **options, "strategies": ("pool", "qs")})
+    cfg = ALConfig.flat(**{**PREFMPC.to_flat(), **options, "strategies": ("pool", "qs")})
     a = run_direct(cfg, plant)
-    assert len(a["pool"].history) == cfg.iterations + 1
+    assert len(a["pool"].history) == cfg.sizes.iterations + 1
     qs = a["qs"]
     states = {qs.pairs[i][0][1] for h in qs.history[1:] for i in h.pair_ids}
     assert all(s.startswith("qs/x") and "c" in s.split("/x")[1] for s in states)
@@ -176,20 +177,20 @@ def test_prefmpc_bald_and_uncertain_synthesis(plant):
 
 def test_decision_scores_ask_about_the_search_and_duel_its_rivals(plant):
     options = {"acquisition": "decision", "qs_x0": "decision", "qs_x0_candidates": 3}
-    cfg = ALConfig(**{**PREFMPC.__dict__, **options, "strategies": ("pool", "qs")})
+    cfg = ALConfig.flat(**{**PREFMPC.to_flat(), **options, "strategies": ("pool", "qs")})
     a = run_direct(cfg, plant)
-    assert len(a["pool"].history) == cfg.iterations + 1
+    assert len(a["pool"].history) == cfg.sizes.iterations + 1
     problem = make_problem(cfg, plant, np.random.default_rng(0))
     runs: dict = {}
     qs = drive(ALLoop(problem, "qs", cfg, np.random.default_rng(1)),
-               BatchSimulator(plant, cfg.horizon), PreferenceFunction(plant.C), runs)  # fmt: skip
+               BatchSimulator(plant, cfg.sizes.horizon), PreferenceFunction(plant.C), runs)  # fmt: skip
     # every candidate state ran the search's rivals of the published MPC: the fit and the
     # checked candidates, but the pick (and the incumbent from the second search on)
     for h in qs.history[:-1]:
         k = h.iteration + 1
         rivals = {c for c, s in runs if c.startswith(f"{h.controller_id}/rival")
                   and s.startswith(f"qs/x{k}c")}  # fmt: skip
-        assert len(rivals) == cfg.search_checked + (k > 1)
+        assert len(rivals) == cfg.search.search_checked + (k > 1)
     asked = [qs.pairs[i] for h in qs.history[1:] for i in h.pair_ids]
     # each duel is the published MPC against an opponent from the same candidate state
     for (opponent, state), (mpc, same) in asked:
@@ -204,45 +205,45 @@ def test_decision_scores_ask_about_the_search_and_duel_its_rivals(plant):
     assert [h.pair_ids for h in a["pool"].history] == [h.pair_ids for h in b["pool"].history]
     for option in ({"acquisition": "decision"}, {"qs_x0": "decision"}):
         with pytest.raises(ValueError, match="policy='search'"):
-            ALConfig(**option, policy="fit")
+            ALConfig.flat(**option, policy="fit")
 
 
 def test_no_answers_after_d0_still_runs_every_search(plant):
-    cfg = ALConfig(**{**PREFMPC.__dict__, "n_k": 0, "strategies": ("random",)})
+    cfg = ALConfig.flat(**{**PREFMPC.to_flat(), "n_k": 0, "strategies": ("random",)})
     res = run_direct(cfg, plant)["random"]
-    assert [h.n_labels for h in res.history] == [cfg.n_initial] * (cfg.iterations + 1)
+    assert [h.n_labels for h in res.history] == [cfg.sizes.n_initial] * (cfg.sizes.iterations + 1)
     assert all(h.pair_ids == () for h in res.history[1:])
     assert all("search_gain" in h.fit for h in res.history)
 
 
 def test_without_a_label_model_the_cost_is_fitted_to_the_labels(plant):
-    cfg = ALConfig(**{**PREFMPC.__dict__, "label_model": "none", "policy": "auto",
+    cfg = ALConfig.flat(**{**PREFMPC.to_flat(), "label_model": "none", "policy": "auto",
                      "strategies": ("pool", "qs")})  # fmt: skip
     a = run_direct(cfg, plant)
     for res in a.values():
         for h in res.history:
             assert h.fit["n_rows"] == h.n_labels
             assert "label_model_lam" not in h.fit
-    assert len(a["qs"].pairs) == cfg.n_initial + cfg.iterations  # QS without the pool
+    assert len(a["qs"].pairs) == cfg.sizes.n_initial + cfg.sizes.iterations  # QS without the pool
 
 
 def test_prefmpc_defaults_and_the_options_each_fit_supports():
-    defaults = (PREFMPC.label_model, PREFMPC.acquisition, PREFMPC.qs_x0, PREFMPC.policy)
+    defaults = (PREFMPC.fit.label_model, PREFMPC.query.acquisition, PREFMPC.query.qs_x0, PREFMPC.search.policy)
     assert defaults == ("monotone", "eer", "uncertain", "search")
-    assert ALConfig(penalty="trace").acquisition == "eer"  # the label model's eer
+    assert ALConfig.flat(penalty="trace").query.acquisition == "eer"  # the label model's eer
     # without a label model eer is the cost fit's, which needs the ridge fit
-    assert ALConfig(penalty="trace", label_model="none").acquisition == "margin"
+    assert ALConfig.flat(penalty="trace", label_model="none").query.acquisition == "margin"
     with pytest.raises(ValueError, match="ridge"):
-        ALConfig(penalty="trace", label_model="none", acquisition="eer")
+        ALConfig.flat(penalty="trace", label_model="none", acquisition="eer")
 
 
 def test_paper_recipe_rejects_posterior_options():
     for options in ({"acquisition": "bald"}, {"acquisition": "eer"}, {"qs_x0": "uncertain"},
                     {"label_model": "profile"}, {"label_model": "monotone"}):  # fmt: skip
         with pytest.raises(ValueError, match="prefmpc's fit"):
-            ALConfig(recipe="paper", **options)
+            ALConfig.flat(recipe="paper", **options)
     with pytest.raises(ValueError, match="recipe"):
-        ALConfig(recipe="nope")
+        ALConfig.flat(recipe="nope")
 
 
 def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing_a_run(
@@ -250,10 +251,10 @@ def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing
 ):
     problem = make_problem(PREFMPC, plant, np.random.default_rng(0))
     (cid, theta), rng = next(iter(problem.controllers.items())), np.random.default_rng(1)
-    kept = BatchSimulator(plant, PREFMPC.horizon)
+    kept = BatchSimulator(plant, PREFMPC.sizes.horizon)
 
     def tasks(n):
-        return [SimTask((cid, f"s{j}"), theta, x0, -1, PREFMPC.n_steps)
+        return [SimTask((cid, f"s{j}"), theta, x0, -1, PREFMPC.sizes.n_steps)
                 for j, x0 in enumerate(plant.sample_x0(rng, n))]  # fmt: skip
 
     built = []
@@ -265,7 +266,7 @@ def test_the_batch_simulator_keeps_each_controllers_active_sets_without_changing
 
     monkeypatch.setattr(batch_module, "BatchMPC", Counted)
     for batch in (tasks(6), tasks(9)):  # the second call starts from the first one's sets
-        fresh = BatchSimulator(plant, PREFMPC.horizon)(batch)
+        fresh = BatchSimulator(plant, PREFMPC.sizes.horizon)(batch)
         again = kept(batch)
         for key, traj in fresh.items():
             np.testing.assert_array_equal(again[key].x, traj.x)

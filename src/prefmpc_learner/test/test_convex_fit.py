@@ -1,13 +1,13 @@
-"""Tests of prefmpc_learner.convex_fit: the certified convex solution of eq:learn:prob."""
+"""Tests of prefmpc_learner.fit.convex_fit: the certified convex solution of eq:learn:prob."""
 
 import cvxpy as cp
 import numpy as np
 import pytest
 import scipy.linalg
 
-from prefmpc_learner import convex_fit
-from prefmpc_learner.convex_fit import Model, fit, fit_many, fit_rows, log_likelihood
-from prefmpc_learner.surrogate import PreferenceSurrogate, features
+from prefmpc_learner.fit import convex_fit
+from prefmpc_learner.fit.convex_fit import Model, fit, fit_many, fit_rows, log_likelihood
+from prefmpc_learner.fit.surrogate import PreferenceSurrogate, features
 from prefmpc_learner.trajectory import Trajectory, simulate
 from prefmpc_mpc.theta import Theta
 from prefmpc_plant.model import plant_by_name

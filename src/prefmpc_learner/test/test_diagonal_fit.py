@@ -1,11 +1,11 @@
-"""Tests of prefmpc_learner.diagonal_fit: certified, unique, equal to an independent solver."""
+"""Tests of prefmpc_learner.fit.diagonal_fit: certified, unique, equal to an independent solver."""
 
 import cvxpy as cp
 import numpy as np
 import pytest
 
-from prefmpc_learner.diagonal_fit import ITERATIONS, diagonal_columns, fit_many
-from prefmpc_learner.surrogate import features
+from prefmpc_learner.fit.diagonal_fit import ITERATIONS, diagonal_columns, fit_many
+from prefmpc_learner.fit.surrogate import features
 from prefmpc_learner.trajectory import Trajectory
 
 

@@ -1,10 +1,10 @@
-"""Tests of prefmpc_learner.distances (eq:euclidean_traj_dist ... eq:acquisition)."""
+"""Tests of prefmpc_learner.loop.distances (eq:euclidean_traj_dist ... eq:acquisition)."""
 
 import numpy as np
 import pytest
 from scipy.special import expit
 
-from prefmpc_learner.distances import (
+from prefmpc_learner.loop.distances import (
     DIVERSITY_VARIANTS,
     acquisition,
     combine_diversity,

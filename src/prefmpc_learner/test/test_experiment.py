@@ -1,4 +1,4 @@
-"""Tests of prefmpc_learner.experiment (the experiment CLI, end to end on a tiny config)."""
+"""Tests of prefmpc_learner.experiment.driver (the experiment CLI, end to end on a tiny config)."""
 
 import argparse
 import json
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.stats import t
 
-from prefmpc_learner import experiment_cli
-from prefmpc_learner import experiment_config as ex
-from prefmpc_learner.direct import BatchSimulator, run_direct
-from prefmpc_learner.experiment_seed import run_seed
-from prefmpc_learner.experiment_stats import ci95, compare_to_full
-from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.experiment import cli as experiment_cli
+from prefmpc_learner.experiment import config as ex
+from prefmpc_learner.experiment.seed import run_seed
+from prefmpc_learner.experiment.stats import ci95, compare_to_full
+from prefmpc_learner.loop.drive import BatchSimulator, run_direct
 from prefmpc_plant.model import oscillating_masses
 
 TINY = [
@@ -125,7 +125,7 @@ def test_same_seed_same_bytes_any_jobs(runs):
 
 def test_matches_run_direct():
     """The experiment's runs are run_direct's with the batched simulator (same streams)."""
-    al = ALConfig(
+    al = ALConfig.flat(
         n_controllers=4, n_initial=6, n_pool=8, n_eval=3, iterations=2, horizon=8, n_steps=10,
         adam_steps=50, lbfgs_maxiter=50, recipe="paper",
     )  # fmt: skip
@@ -133,7 +133,7 @@ def test_matches_run_direct():
     seed = run_seed(config, 3)
     plant = oscillating_masses()
     direct = run_direct(
-        ALConfig(**{**al.__dict__, "seed": 3}), plant, simulator=BatchSimulator(plant, 8)
+        ALConfig.flat(**{**al.to_flat(), "seed": 3}), plant, simulator=BatchSimulator(plant, 8)
     )
     for name, res in direct.items():
         run = seed["strategies"][f"paper/{name}"]
@@ -208,7 +208,7 @@ def test_every_alconfig_field_but_the_experiments_lists_is_an_option():
     import argparse
 
     from prefmpc_common.config import given
-    from prefmpc_learner.al_settings import AL_SETTINGS
+    from prefmpc_learner.config.settings import AL_SETTINGS
 
     parser = argparse.ArgumentParser()
     experiment_cli.add_arguments(parser)

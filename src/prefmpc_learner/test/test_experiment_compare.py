@@ -1,12 +1,12 @@
-"""Tests of prefmpc_learner.experiment_compare: paired differences across two experiments."""
+"""Tests of prefmpc_learner.experiment.compare: paired differences across two experiments."""
 
 import argparse
 import json
 
 import pytest
 
-from prefmpc_learner import experiment_cli
-from prefmpc_learner.experiment_compare import main, paired_difference
+from prefmpc_learner.experiment import cli as experiment_cli
+from prefmpc_learner.experiment.compare import main, paired_difference
 
 TINY = [
     "--seeds", "0-2", "--iterations", "2", "--pool-size", "20", "--initial-size", "6",

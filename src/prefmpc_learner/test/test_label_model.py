@@ -1,19 +1,19 @@
-"""Tests of prefmpc_learner.label_model: the profile, a certified and order-free fit, lam by
+"""Tests of prefmpc_learner.fit.label_model: the profile, a certified and order-free fit, lam by
 CV, expected error reduction against exact refits, the Laplace draws."""
 
 import numpy as np
 import pytest
 from scipy.special import expit
 
-from prefmpc_learner.label_model import (
+from prefmpc_learner.fit.information import label_entropy
+from prefmpc_learner.fit.label_model import (
     GRAD_TOL,
     PROFILE_FLOOR,
     _newton,
     fit_label_model,
     profile,
 )
-from prefmpc_learner.recipes import cv_folds
-from prefmpc_learner.strategies import label_entropy
+from prefmpc_learner.fit.prefmpc_fit import cv_folds
 from prefmpc_learner.trajectory import Trajectory
 
 LAMS = (0.5, 5.0, 50.0, 500.0)

@@ -1,27 +1,27 @@
-"""Tests of the studies on an oracle-labelled pool: prefmpc_learner.pool_bound (the greedy
-oracle bound of pool-based AL), prefmpc_learner.search_ceiling (the policy search guided by
-the oracle) and prefmpc_learner.label_accuracy."""
+"""Tests of the studies on an oracle-labelled pool: prefmpc_learner.studies.pool_bound (the greedy
+oracle bound of pool-based AL), prefmpc_learner.studies.search_ceiling (the policy search guided by
+the oracle) and prefmpc_learner.studies.label_accuracy."""
 
 import argparse
 import json
 
 import pytest
 
-from prefmpc_learner import experiment_cli
-from prefmpc_learner.experiment_compare import paired_difference
-from prefmpc_learner.label_accuracy import MODELS, held_out_scores
-from prefmpc_learner.label_accuracy import main as label_accuracy_main
-from prefmpc_learner.pool_bound import RUN, greedy_pool_bound, main
-from prefmpc_learner.problem import ALConfig
-from prefmpc_learner.search_ceiling import RUN as CEILING_RUN
-from prefmpc_learner.search_ceiling import main as ceiling_main
-from prefmpc_learner.search_ceiling import search_ceiling
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.experiment import cli as experiment_cli
+from prefmpc_learner.experiment.compare import paired_difference
+from prefmpc_learner.studies.label_accuracy import MODELS, held_out_scores
+from prefmpc_learner.studies.label_accuracy import main as label_accuracy_main
+from prefmpc_learner.studies.pool_bound import RUN, greedy_pool_bound, main
+from prefmpc_learner.studies.search_ceiling import RUN as CEILING_RUN
+from prefmpc_learner.studies.search_ceiling import main as ceiling_main
+from prefmpc_learner.studies.search_ceiling import search_ceiling
 
 SIZES = {"n_controllers": 5, "n_initial": 6, "n_pool": 12, "n_eval": 3}
 
 
 def test_picks_are_distinct_pool_pairs_and_a_function_of_the_seed():
-    config = ALConfig(**SIZES, iterations=3)
+    config = ALConfig.flat(**SIZES, iterations=3)
     a = greedy_pool_bound(0, config, n_test=10, n_select=3)
     assert a == greedy_pool_bound(0, config, n_test=10, n_select=3)
     picks = a["chosen_pool_pairs"]
@@ -34,7 +34,7 @@ def test_same_problem_labels_and_test_states_as_the_experiment(tmp_path):
     """With no pick and no bagging, the bound's MPC is the fit on D^0, as the theta^0 of an
     experiment with policy "fit" is: the same test settling means the same problem, labels
     and test states."""
-    bound = greedy_pool_bound(1, ALConfig(**SIZES, iterations=0, bagging=False), n_test=10)
+    bound = greedy_pool_bound(1, ALConfig.flat(**SIZES, iterations=0, bagging=False), n_test=10)
     parser = argparse.ArgumentParser()
     experiment_cli.add_arguments(parser)
     args = [
@@ -62,7 +62,7 @@ def test_the_command_writes_an_experiment_compare_document(tmp_path, capsys):
 
 
 def test_the_label_blind_bound_scores_a_subset_by_its_worse_label():
-    config = ALConfig(**SIZES, iterations=2)
+    config = ALConfig.flat(**SIZES, iterations=2)
     blind = greedy_pool_bound(0, config, n_test=10, n_select=3, labels="worst", candidates=4)
     assert len(set(blind["chosen_pool_pairs"])) == 2
     assert blind == greedy_pool_bound(0, config, n_test=10, n_select=3, labels="worst",
@@ -72,7 +72,7 @@ def test_the_label_blind_bound_scores_a_subset_by_its_worse_label():
 
 
 def test_the_expected_label_bound_scores_between_its_two_outcomes():
-    config = ALConfig(**SIZES, iterations=2)
+    config = ALConfig.flat(**SIZES, iterations=2)
     bayes = greedy_pool_bound(0, config, n_test=10, n_select=3, labels="expected", candidates=4)
     worst = greedy_pool_bound(0, config, n_test=10, n_select=3, labels="worst", candidates=4)
     assert len(set(bayes["chosen_pool_pairs"])) == 2
@@ -81,7 +81,7 @@ def test_the_expected_label_bound_scores_between_its_two_outcomes():
 
 
 def test_label_accuracy_scores_both_models_on_the_held_out_pairs(capsys):
-    config = ALConfig(**SIZES)
+    config = ALConfig.flat(**SIZES)
     scores = held_out_scores(0, 9, config)
     assert scores == held_out_scores(0, 9, config)
     assert set(scores) == set(MODELS)
@@ -101,13 +101,13 @@ def test_label_accuracy_prints_a_row_per_model_and_label_count(capsys):
 
 
 def test_the_search_ceiling_never_selects_worse_than_its_start_and_is_deterministic():
-    config = ALConfig(**SIZES, policy="fit", search_rounds=2, search_population=4)
+    config = ALConfig.flat(**SIZES, policy="fit", search_rounds=2, search_population=4)
     a = search_ceiling(0, config, n_test=10, n_select=6)
     assert a == search_ceiling(0, config, n_test=10, n_select=6)
     assert a["candidates"] == 1 + 2 * 4
     assert a["final"]["test"]["unsettled"] == 0
     # the start is the search's first candidate: it is scored on the same states
-    start_only = search_ceiling(0, ALConfig(**SIZES, policy="fit", search_rounds=0), n_test=10,
+    start_only = search_ceiling(0, ALConfig.flat(**SIZES, policy="fit", search_rounds=0), n_test=10,
                                 n_select=6)  # fmt: skip
     assert start_only["final"] == start_only["start"]
     assert a["select_mean_settling"] <= start_only["select_mean_settling"]

@@ -1,4 +1,4 @@
-"""Tests of prefmpc_learner.policy_search: the batched DARE, the clipped-LQR model against the
+"""Tests of prefmpc_learner.fit.policy_search: the batched DARE, the clipped-LQR model against the
 exact MPC, and a search that never returns a theta the label model likes less than the fit or
 the incumbent."""
 
@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from prefmpc_learner import policy_search
-from prefmpc_learner.label_model import LabelModel, profile
-from prefmpc_learner.policy_search import (
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.fit import policy_search
+from prefmpc_learner.fit.label_model import LabelModel, profile
+from prefmpc_learner.fit.policy_search import (
     ExactRuns,
     SearchSettings,
     _dare_batch,
@@ -16,7 +17,6 @@ from prefmpc_learner.policy_search import (
     search_theta,
     utility,
 )
-from prefmpc_learner.problem import ALConfig
 from prefmpc_learner.trajectory import simulate_batch
 from prefmpc_mpc.stability import check_theta, stabilizing_theta
 from prefmpc_plant.model import plant_by_name
@@ -142,13 +142,13 @@ def test_the_incumbent_stays_while_the_model_prefers_it():
 
 
 def test_config_policy_follows_the_label_model():
-    assert ALConfig().policy == "search"
-    assert ALConfig(label_model="none").policy == "fit"
-    assert ALConfig(recipe="paper").policy == "fit"
+    assert ALConfig().search.policy == "search"
+    assert ALConfig.flat(label_model="none").search.policy == "fit"
+    assert ALConfig.flat(recipe="paper").search.policy == "fit"
     with pytest.raises(ValueError, match="a label model"):
-        ALConfig(label_model="none", policy="search")
+        ALConfig.flat(label_model="none", policy="search")
     with pytest.raises(ValueError, match="search_population"):
-        ALConfig(search_population=1)
+        ALConfig.flat(search_population=1)
 
 
 def test_kept_runs_change_nothing_and_save_the_fit_and_incumbent_runs(monkeypatch):

@@ -1,4 +1,4 @@
-"""Tests of prefmpc_learner.pref_gp (Laplace pairwise GP, EUBO) against hand-checkable cases."""
+"""Tests of prefmpc_learner.peers.pref_gp (Laplace pairwise GP, EUBO) against hand-checkable cases."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from scipy.optimize import brentq
 from scipy.stats import norm, spearmanr
 
-from prefmpc_learner import pref_gp
+from prefmpc_learner.peers import pref_gp
 
 
 def _gram(X, lengthscale, outputscale):

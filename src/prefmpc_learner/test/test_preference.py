@@ -1,9 +1,9 @@
-"""Tests of prefmpc_learner.preference (eq:results:complex:prefFunc)."""
+"""Tests of prefmpc_learner.labellers.paper (eq:results:complex:prefFunc)."""
 
 import numpy as np
 import pytest
 
-from prefmpc_learner.preference import PreferenceFunction, prefer, preference_from_scores
+from prefmpc_learner.labellers.paper import PreferenceFunction, prefer, preference_from_scores
 from prefmpc_learner.trajectory import Trajectory
 
 C = np.array([[1.0]])

@@ -1,17 +1,18 @@
-"""Tests of prefmpc_learner.strategies."""
+"""Tests of prefmpc_learner.loop.selection."""
 
 import itertools
 
 import numpy as np
 import pytest
 
-from prefmpc_learner.distances import acquisition, distance_matrix, diversity, intra_pair_distance
-from prefmpc_learner.strategies import (
-    farthest_point,
-    random_diagonal_theta,
-    select_pool,
-    select_random,
+from prefmpc_learner.loop.distances import (
+    acquisition,
+    distance_matrix,
+    diversity,
+    intra_pair_distance,
 )
+from prefmpc_learner.loop.problem import random_diagonal_theta
+from prefmpc_learner.loop.selection import farthest_point, select_pool, select_random
 
 
 def _geometry(rng, n_traj=12, dim=5):

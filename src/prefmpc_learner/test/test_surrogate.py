@@ -1,10 +1,10 @@
-"""Tests of prefmpc_learner.surrogate (eq:quad_cost, eq:prob, eq:learn:prob)."""
+"""Tests of prefmpc_learner.fit.surrogate (eq:quad_cost, eq:prob, eq:learn:prob)."""
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from prefmpc_learner.surrogate import (
+from prefmpc_learner.fit.surrogate import (
     Layout,
     PreferenceSurrogate,
     capacity,

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from prefmpc_learner.strategies import random_diagonal_theta
+from prefmpc_learner.loop.problem import random_diagonal_theta
 from prefmpc_learner.trajectory import BatchTrajectories, Trajectory, simulate, simulate_batch
 from prefmpc_mpc.batch import BatchMPC
 from prefmpc_mpc.mpc import MPC

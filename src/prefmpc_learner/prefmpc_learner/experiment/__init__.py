@@ -1,0 +1,1 @@
+"""prefmpc_learner.experiment.driver."""

@@ -1,0 +1,132 @@
+"""``prefmpc experiment``: the paper's Section 4 experiment over many seeds (no ROS).
+
+The learning options are ALConfig's fields (`prefmpc_learner.config.settings`); `main` imports
+`prefmpc_learner.experiment.driver`, which does the work. Also runnable alone:
+``python -m prefmpc_learner.experiment.cli --seeds 0-9 --out DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from prefmpc_common.config import add_flags, build, given
+from prefmpc_learner.config.settings import AL_SETTINGS, FLAGS
+
+EXPERIMENT_LISTS = ("seed", "recipe", "diversity")
+"""ALConfig fields that the experiment varies over its own lists (--seeds, --recipes, ...)."""
+OPTIONS = tuple(s for s in AL_SETTINGS if s.name not in EXPERIMENT_LISTS)
+"""The ALConfig fields that are options of the experiment."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``prefmpc experiment`` (defaults: the paper's Section 4)."""
+    parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
+    parser.add_argument("--out", required=True, help="output directory (created)")
+    parser.add_argument(
+        "--seeds", default="0-19", help='seeds: "0-19" (inclusive), "0,3,5", "2" or a mix'
+    )
+    parser.add_argument(
+        "--recipes",
+        default="paper,prefmpc",
+        help="comma list of paper (the paper's Section 4 recipe) and prefmpc (certified fit, "
+        "label-only choices, stabilizing theta); every strategy runs under each",
+    )
+    parser.add_argument(
+        "--strategies",
+        default="random,pool,qs,full",
+        help="comma list of random, pool, qs, full and the peers glisp (GLISp) and prefbo "
+        "(preference BO), which learn no objective: once per noise level, named glisp, prefbo; "
+        "their budget is every label the others use, --initial-size + --iterations x --batch",
+    )
+    parser.add_argument(
+        "--diversity",
+        default="Dp+d",
+        help='D^k variants of pool, e.g. "Dp+d,Dp,d,Dp*d,1": one pool run each, named '
+        '"pool" (Dp+d) and "pool[<variant>]"',
+    )
+    parser.add_argument(
+        "--flip-probs",
+        default="0",
+        help="label noise levels: the oracle flips each label with this probability; every run "
+        'is made at each level, e.g. "0,0.1"',
+    )
+    parser.add_argument(
+        "--beta",
+        type=float,
+        default=None,
+        help="Bradley-Terry noise: P(first preferred) = sigmoid(beta * settling-time difference)",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="worker processes (default: os.cpu_count(); 1 = in this process)",
+    )
+    parser.add_argument("--test-states", type=int, default=200, help="held-out test states")
+    parser.add_argument(
+        "--curve-states",
+        type=int,
+        default=50,
+        help="the first this many test states evaluate every theta^k (test curves, labels to "
+        "a target)",
+    )
+    parser.add_argument("--plant", default="oscillating_masses", help="plant name or YAML")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_flags(
+        parser.add_argument_group(
+            "learning (ALConfig; the prefmpc recipe's options apply to its runs)"
+        ),
+        OPTIONS,
+        FLAGS,
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the experiment, write DIR/results.json, DIR/tables.md and the figures."""
+    from prefmpc_learner.config.al_config import ALConfig
+    from prefmpc_learner.experiment import config as ex
+    from prefmpc_learner.experiment.driver import run_experiment
+    from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
+    from prefmpc_learner.registries import RECIPES, STRATEGIES
+
+    try:
+        config = ex.ExperimentConfig(
+            seeds=ex.parse_seeds(args.seeds),
+            recipes=ex.parse_list(args.recipes, RECIPES, "recipes"),
+            strategies=ex.parse_list(args.strategies, STRATEGIES, "strategies"),
+            diversity=ex.parse_list(args.diversity, DIVERSITY_VARIANTS, "diversity variants"),
+            flip_probs=ex.parse_floats(args.flip_probs, "flip probabilities"),
+            beta=args.beta,
+            n_test=args.test_states,
+            n_curve=args.curve_states,
+            plant=args.plant,
+            # recipe: the options are prefmpc's; each run sets its own (ExperimentConfig)
+            al=build(ALConfig, OPTIONS, given(args, OPTIONS), recipe="prefmpc"),
+        )
+        al = config.al
+        if args.jobs is not None and args.jobs < 1:
+            raise ValueError("--jobs must be >= 1")
+        if (
+            min(al.sizes.n_controllers, al.sizes.n_initial, al.sizes.n_eval, al.sizes.iterations)
+            < 0
+        ):
+            raise ValueError("sizes must be non-negative")
+        if al.sizes.n_controllers < 2 or al.sizes.n_initial < 1 or al.sizes.n_eval < 1:
+            raise ValueError("need --controllers >= 2, --initial-size >= 1, --eval-states >= 1")
+    except ValueError as exc:
+        print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
+        return 2
+    doc = run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out)
+    t = doc["timing"]
+    print(
+        f"wrote {args.out}/results.json, tables.md and figures: {len(config.seeds)} seeds, "
+        f"{t['total_s']:.1f} s with {t['jobs']} job(s)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    _parser = argparse.ArgumentParser(prog="prefmpc experiment", description=__doc__)
+    add_arguments(_parser)
+    sys.exit(main(_parser.parse_args()))

@@ -1,0 +1,160 @@
+"""One seed of the experiment: every run on one shared `Problem`, every controller on test states.
+
+Documented choices:
+
+- Random streams of seed s: ``rng = default_rng(s)``; `split_generators` gives the problem's
+  generator and one loop generator per strategy exactly as `run_direct`; every run of a
+  strategy (each recipe, D^k variant and noise level) starts from a fresh copy of that
+  strategy's generator, so runs of one seed are paired. The test states are
+  ``plant.sample_x0(rng.spawn(1)[0], n_test)`` (a third child, independent of the rest). A noisy
+  oracle draws from ``default_rng([s, crc32(run name)])``.
+- Trajectories come from the batched exact closed loop (`BatchSimulator`), which equals the
+  per-step MPC to ~1e-9 where both certify; ``fallbacks`` counts members it re-simulated with
+  the per-step MPC.
+- Best C^0: the C^0 member with the smallest max settling time on the evaluation states
+  (never the test states), ties to the smaller mean, then to the lower index.
+- Every theta^k of every run is also simulated from the first ``n_curve`` test states
+  (``test_curve``: mean settling and unsettled count per iteration): the labels-to-target table
+  and the figure of test settling against labels come from it (a subset: the learned thetas of
+  the paper's recipe under label noise make QPs that cost up to 10x more to solve). Only the
+  final theta is used for the headline numbers; nothing on the test states feeds back into
+  learning or selection.
+- ``timing["loop"][run]``: the wall time of the run's loop alone (its simulations, labels and
+  fits; the trajectories another run of the seed already made are cached), for the wall time
+  per label.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from prefmpc_learner.experiment.config import BEST_C0, ExperimentConfig
+from prefmpc_learner.experiment.evaluation import Scorer, metrics_block
+from prefmpc_learner.experiment.stats import compare_to_full
+from prefmpc_learner.labellers.paper import PreferenceFunction
+from prefmpc_learner.loop.drive import BatchSimulator, drive
+from prefmpc_learner.loop.make import make_loop
+from prefmpc_learner.loop.problem import split_generators
+
+__all__ = ["run_seed"]
+
+
+def run_seed(
+    config: ExperimentConfig,
+    seed: int,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run every run of ``config`` and the best C^0 for one seed; evaluate on the test states.
+
+    Returns ``{"strategies": {name: run}, "best_c0": {...}, "timing": {...}}`` (see the
+    README schema); everything but ``"timing"`` is a deterministic function of (config, seed).
+    """
+    t_seed = time.perf_counter()
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(config.plant)
+    al = config.al.replace(seed=int(seed))
+    rng = np.random.default_rng(int(seed))
+    problem, loop_rngs = split_generators(al, plant, rng)
+    (g_test,) = rng.spawn(1)
+    test_x0 = np.asarray(plant.sample_x0(g_test, config.n_test), dtype=float)
+    simulator = BatchSimulator(plant, al.sizes.horizon)
+    score = Scorer(plant, al.sizes.horizon, al.sizes.n_steps, problem.C, al.sizes.eps)
+    caches: dict[float, dict] = {}
+    runs: dict[str, dict[str, Any]] = {}
+    timing: dict[str, Any] = {}
+    loop_s: dict[str, float] = {}
+    tests: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    for run in config.runs():
+        t0 = time.perf_counter()
+        if run.flip_prob > 0.0 or config.beta is not None:
+            oracle_rng = np.random.default_rng([int(seed), zlib.crc32(run.name.encode())])
+            oracle = PreferenceFunction(
+                problem.C, al.sizes.eps, beta=config.beta, flip_prob=run.flip_prob, rng=oracle_rng
+            )
+        else:
+            oracle = PreferenceFunction(problem.C, al.sizes.eps)
+        loop_rng = np.random.default_rng(loop_rngs.seed_sequence(run.strategy))
+        cfg = run.al(al)
+        loop = make_loop(problem, run.strategy, cfg, loop_rng, run.name)
+        res = drive(loop, simulator, oracle, caches.setdefault(run.flip_prob, {}))
+        loop_s[run.name] = time.perf_counter() - t0
+        final = res.final
+        curve = [score(h.theta, test_x0[: config.n_curve]) for h in res.history[:-1]]
+        tests[run.name] = score(final.theta, test_x0)
+        k_test, u_test = tests[run.name]
+        curve.append((k_test[: config.n_curve], u_test[: config.n_curve]))
+        runs[run.name] = {
+            "recipe": run.recipe,
+            "strategy": run.strategy,
+            "diversity": run.diversity
+            if run.strategy == "pool" and cfg.query.acquisition == "ud"
+            else None,
+            "flip_prob": run.flip_prob,
+            "n_labels": final.n_labels,
+            "controller_id": final.controller_id,
+            "theta": final.theta.to_dict(),
+            "history": [h.as_dict() for h in res.history],
+            "test_curve": {
+                "n_labels": [h.n_labels for h in res.history],
+                "mean_settling": [float(k.mean()) for k, _ in curve],
+                "unsettled": [int((k >= al.sizes.n_steps).sum()) for k, _ in curve],
+            },
+            "unstable_thetas": sum(not h.stability["stable"] for h in res.history),
+            "final": {
+                "eval": metrics_block(final.eval_settling, final.eval_max_u, al.sizes.n_steps),
+                "test": metrics_block(*tests[run.name], al.sizes.n_steps),
+                "vs_full": None,
+            },
+        }
+        timing[run.name] = time.perf_counter() - t0
+        if progress is not None:
+            progress(run.name)
+
+    t0 = time.perf_counter()
+    selection = {}
+    eval_x0 = np.stack([problem.states[s] for s in problem.eval_states])
+    for idx, (cid, theta) in enumerate(problem.controllers.items()):
+        kappa, umax = score(theta, eval_x0)
+        selection[cid] = (int(kappa.max()), float(kappa.mean()), idx, kappa, umax)
+    best = min(selection, key=lambda c: selection[c][:3])
+    tests[BEST_C0] = score(problem.controllers[best], test_x0)
+    best_c0 = {
+        "controller_id": best,
+        "theta": problem.controllers[best].to_dict(),
+        "selection": {
+            c: {"max_settling": v[0], "mean_settling": v[1]} for c, v in selection.items()
+        },
+        "final": {
+            "eval": metrics_block(selection[best][3], selection[best][4], al.sizes.n_steps),
+            "test": metrics_block(*tests[BEST_C0], al.sizes.n_steps),
+            "vs_full": None,
+        },
+    }
+    timing[BEST_C0] = time.perf_counter() - t0
+    if progress is not None:
+        progress(BEST_C0)
+
+    # each run against "full" of its own recipe and noise level; best C^0 against each full
+    fulls = {(r.recipe, r.flip_prob): r.name for r in config.runs() if r.strategy == "full"}
+    for run in config.runs():
+        full = fulls.get((run.recipe, run.flip_prob))
+        if full is not None and run.name != full:
+            runs[run.name]["final"]["vs_full"] = compare_to_full(*tests[run.name], *tests[full])
+    best_c0["vs_full"] = {
+        full: compare_to_full(*tests[BEST_C0], *tests[full]) for full in fulls.values()
+    }
+    timing["total"] = time.perf_counter() - t_seed
+    timing["loop"] = loop_s
+    return {
+        "strategies": runs,
+        "best_c0": best_c0,
+        "fallbacks": simulator.fallbacks + score.fallbacks,
+        "timing": timing,
+    }
