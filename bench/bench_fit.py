@@ -1,4 +1,5 @@
-"""Benchmark of `prefmpc_learner.fit.convex_fit` (eq:learn:prob, full PSD Q, R, P) vs CVXPY + Clarabel.
+"""Benchmark of `prefmpc_learner.fit.convex_fit` (eq:learn:prob, full PSD Q, R, P) vs CVXPY +
+Clarabel.
 
 Run ``.venv/bin/python bench/bench_fit.py [--quick]``. At 40 and 300 labels of the paper's
 oscillating masses: one certified fit, and one AL iteration's fitting work (a K = 30

@@ -23,8 +23,7 @@ from prefmpc_learner.loop.drive import BatchSimulator, run_direct
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import make_problem
 from prefmpc_learner.loop.requests import LabelRequest
-from prefmpc_learner.loop.selection import PEER_STRATEGIES
-from prefmpc_learner.peers.peer_loop import label_budget
+from prefmpc_learner.registries import STRATEGIES
 from prefmpc_learner.trajectory import simulate
 from prefmpc_mpc.mpc import MPC
 from prefmpc_plant.model import oscillating_masses
@@ -126,7 +125,7 @@ def bench_certified_fit() -> dict[str, float]:
     rng = np.random.default_rng(0)
     for n in (40, 300):
         fT, fS, y = _dataset(n)
-        rho = scaled_rho(config, fT, fS, nu=2)
+        rho = scaled_rho(config.fit, fT, fS, nu=2)
         boot = rng.multinomial(n, np.full(n, 1.0 / n), size=config.fit.ensemble).astype(float)
         W = np.vstack([np.ones((1, n)), boot])
         fit_many(fT, fS, y, W, rho, nu=2)  # warm-up
@@ -198,7 +197,10 @@ def bench_iteration(runs=ITERATION_RUNS) -> dict[str, float]:
     return out
 
 
-def bench_peer_labels(strategies=PEER_STRATEGIES) -> dict[str, float]:
+PEERS = STRATEGIES.names(tagged="peer")
+
+
+def bench_peer_labels(strategies: tuple[str, ...] = PEERS) -> dict[str, float]:
     """Wall time per label of each peer (label in to next query ready: its learning, its next
     proposal, the episodes of the query and of a new best on the evaluation states), mean and
     max over every label of a run at the paper's budget (|D^0| + 20 = 40 labels), on the core
@@ -221,7 +223,7 @@ def bench_peer_labels(strategies=PEER_STRATEGIES) -> dict[str, float]:
                     while not isinstance(loop.next_request(), LabelRequest | None):
                         _answer(loop, simulator, oracle, cache)
                     times.append(time.perf_counter() - t0)
-        assert len(times) == label_budget(cfg)
+        assert len(times) == cfg.sizes.label_budget
         out[f"label_{strategy}_mean"] = statistics.fmean(times)
         out[f"label_{strategy}_max"] = max(times)
     return out

@@ -222,7 +222,8 @@ print(json.dumps({{"wall_s": t, "peak_mib": peak, "timing": doc["timing"]}}))
 
 def run_seed_process(seed: int, cache_dir: str) -> dict[str, Any]:
     """`run_seed` timed in a fresh process set up as an experiment worker (one thread per pool,
-    `prefmpc_learner.experiment._procenv.THREAD_ENV`) with JAX's compilation cache in ``cache_dir``."""
+    `prefmpc_learner.experiment._procenv.THREAD_ENV`) with JAX's compilation cache in
+    ``cache_dir``."""
     import subprocess
 
     from prefmpc_learner.experiment._procenv import THREAD_ENV

@@ -45,14 +45,12 @@ def test_the_plants_old_horizon_parameter_is_refused_with_its_new_name(tmp_path)
 
 
 def test_every_alconfig_field_is_a_flag_and_a_described_parameter():
-    import dataclasses
-
     from prefmpc_learner.config.al_config import ALConfig
     from prefmpc_learner.config.settings import AL_SETTINGS, DESCRIPTIONS
 
-    names = {f.name for f in dataclasses.fields(ALConfig)} - {"strategies"}
+    names = set(ALConfig().to_flat()) - {"strategies"}
     assert {s.name for s in AL_SETTINGS} == names
-    assert names <= set(DESCRIPTIONS), "describe the new fields in al_settings.DESCRIPTIONS"
+    assert names <= set(DESCRIPTIONS), "describe the new fields in config.settings.DESCRIPTIONS"
     args = parse(*(f"--{s.name.replace('_', '-')}" for s in AL_SETTINGS if s.kind is bool))
     assert all(getattr(args, s.name) is True for s in AL_SETTINGS if s.kind is bool)
 
@@ -105,3 +103,28 @@ def test_the_page_beyond_loopback_gets_a_token_printed_with_its_url(tmp_path):
     assert page_url(RunSettings(out=tmp_path, labeler="human", overrides=given)) == (
         "http://[::]:9000/?token=a-given-token-0123456789"
     )
+
+
+@pytest.mark.parametrize(
+    ("flags", "reason"),
+    [
+        (["--strategy", "full"], "not for a graph run"),
+        (["--strategy", "nope"], "unknown strategy 'nope'"),
+        (["--strategy", "no_such_module_xyz:Strategy"], "cannot import"),
+        (["--acquisition", "bald", "--recipe", "paper"], "prefmpc's fit"),
+    ],
+)
+def test_a_learner_it_would_refuse_is_refused_before_any_node_starts(
+    tmp_path, capsys, flags, reason
+):
+    out = tmp_path / "run"
+    assert main(["run", "--out", str(out), *flags]) == 2
+    assert reason in capsys.readouterr().err
+    assert not (out / "run.json").exists()  # nothing was started, nothing to resume
+
+
+def test_a_strategy_given_by_its_import_path_is_taken():
+    from prefmpc_bringup.run_cli import learner_problem
+
+    path = "prefmpc_learner.loop.strategies.random:RandomSampling"
+    assert learner_problem({"strategy": path}) is None

@@ -26,7 +26,9 @@ SAVED = ("processes", "params", "labeler", "no_record", "executor", "parameter_s
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--strategy", choices=GRAPH_STRATEGIES, help=f"the learner's strategy [{DEFAULT_STRATEGY}]"
+        "--strategy",
+        help=f"the learner's strategy: {', '.join(GRAPH_STRATEGIES)} or an import path "
+        f"package.module:Strategy [{DEFAULT_STRATEGY}]",
     )
     parser.add_argument(
         "--out", type=Path, help="results folder, new or empty (default: out/run-<date>-<time>)"
@@ -228,6 +230,10 @@ def main(args: argparse.Namespace) -> int:
     )
     if args.params:
         settings.params_file = args.params
+    learner = learner_values(settings)
+    if (problem := learner_problem(learner)) is not None:
+        print(f"prefmpc run: {problem}", file=sys.stderr)
+        return 2
     if args.resume is None:
         save_run(out, args, run_overrides)
     else:
@@ -236,7 +242,6 @@ def main(args: argparse.Namespace) -> int:
         settings.overrides.setdefault("recorder", {})["output"] = str(out / bag)
         print(f"prefmpc run: resuming {out} with the labels of {out / 'labels.jsonl'}")
     mode = "one OS process per node" if args.processes else "one process, one executor"
-    learner = learner_values(settings)
     print(
         f"prefmpc run: {learner['strategy']}, {learner['iterations']} iterations, seed "
         f"{learner['seed']}, {mode}"
@@ -271,6 +276,25 @@ def main(args: argparse.Namespace) -> int:
     if settings.record:
         print(f"recording: {recording}")
     return 0
+
+
+def learner_problem(learner: dict[str, Any]) -> str | None:
+    """Why the learner would refuse these values at its start (its strategy, its ALConfig), or
+    None: said before any node starts."""
+    from prefmpc_learner.config.al_config import ALConfig
+    from prefmpc_learner.registries import STRATEGIES
+
+    names = {s.name for s in AL_SETTINGS}
+    try:
+        strategy = STRATEGIES.load(str(learner["strategy"]))
+        if not getattr(strategy, "in_graph", True):
+            return f"strategy {learner['strategy']!r} is not for a graph run: choose from " + (
+                ", ".join(GRAPH_STRATEGIES)
+            )
+        ALConfig.flat(**{k: v for k, v in learner.items() if k in names})
+    except (ValueError, TypeError) as exc:
+        return str(exc)
+    return None
 
 
 def save_run(out: Path, args: argparse.Namespace, run_overrides: dict[str, Any]) -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -143,18 +143,11 @@ def flat_fields(config: Any) -> dict[str, Any]:
     return out
 
 
-def build(
-    cls: type[T] | Callable[..., T],
-    schema: Iterable[Setting],
-    values: Mapping[str, Any],
-    **fixed: Any,
-) -> T:
-    """An instance of `cls` (a configuration class, or a callable taking flat setting names)
-    from the `values` of its settings (missing ones: the defaults)."""
+def build(cls: type[T], schema: Iterable[Setting], values: Mapping[str, Any], **fixed: Any) -> T:
+    """An instance of the configuration dataclass `cls` from the `values` of its settings
+    (missing ones: the defaults), each given to the group that holds it."""
     given = {s.name: s.coerce(values[s.name]) for s in schema if s.name in values}
-    if isinstance(cls, type) and dataclasses.is_dataclass(cls):
-        return construct(cls, {**given, **fixed})
-    return cls(**given, **fixed)
+    return construct(cls, {**given, **fixed})
 
 
 def as_dict(config: Any) -> dict[str, Any]:

@@ -79,9 +79,7 @@ class Registry:
         for entry in entries:
             self.register(*entry)
 
-    def register(
-        self, name: str, target: str, summary: str = "", tags: Iterable[str] = ()
-    ) -> None:
+    def register(self, name: str, target: str, summary: str = "", tags: Iterable[str] = ()) -> None:
         """Add ``name`` for ``target`` (``"package.module:attribute"``); a name is registered
         once (a second registration of the same name is an error: two meanings)."""
         if not name or ":" in name or "," in name or name != name.strip():

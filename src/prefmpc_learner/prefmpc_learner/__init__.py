@@ -1,10 +1,10 @@
-"""prefmpc_learner: preference learning of MPC objectives with active learning (ROS-free core).
+"""prefmpc_learner: preference learning of MPC objectives with active learning.
 
-Modules: `trajectory` (Trajectory, simulate), `metrics` (settling_time, max_abs_u),
-`preference` (Pi_kappa, PreferenceFunction), `distances` (d, d_p, D_p^k, U, acquisition),
-`surrogate` (PreferenceSurrogate, JAX), `strategies` (selection rules), `al_loop` (ALLoop
-ask/tell state machine, run_direct). Import the submodules directly; importing the package
-does not import JAX.
+The science, ROS-free, by concern (each subpackage's docstring says what it holds):
+`config` (ALConfig), `labellers` (who answers), `fit` (fitting a theta to labels), `loop` (the
+AL loop and its registered parts), `peers` (GLISp, preference BO), `experiment` (``prefmpc
+experiment``), `studies` (one-off research, never imported by the product); the leaves
+`trajectory`, `metrics`, `blas`, `jsonio` and `registries` (names of the extension points).
+The nodes sit at the top: `learner_node`, `oracle_node`, with `messages` and
+`episode_record`. Import the submodules directly; importing the package imports nothing.
 """
-
-__all__ = ["al_loop", "distances", "metrics", "preference", "strategies", "surrogate", "trajectory"]

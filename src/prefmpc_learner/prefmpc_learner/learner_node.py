@@ -37,13 +37,13 @@ from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import interrupt_once, quiet_cleanup
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
-from prefmpc_learner.jsonio import jsonable
-from prefmpc_learner.registries import STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
+from prefmpc_learner.jsonio import jsonable
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import split_generators
 from prefmpc_learner.loop.requests import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
+from prefmpc_learner.registries import STRATEGIES
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
 from prefmpc_msgs.msg import Episode, LearnerStatus, ObjectiveParams

@@ -183,7 +183,8 @@ def test_decision_scores_ask_about_the_search_and_duel_its_rivals(plant):
     problem = make_problem(cfg, plant, np.random.default_rng(0))
     runs: dict = {}
     qs = drive(ALLoop(problem, "qs", cfg, np.random.default_rng(1)),
-               BatchSimulator(plant, cfg.sizes.horizon), PreferenceFunction(plant.C), runs)  # fmt: skip
+               BatchSimulator(plant, cfg.sizes.horizon), PreferenceFunction(plant.C),
+               runs)  # fmt: skip
     # every candidate state ran the search's rivals of the published MPC: the fit and the
     # checked candidates, but the pick (and the incumbent from the second search on)
     for h in qs.history[:-1]:
@@ -228,7 +229,12 @@ def test_without_a_label_model_the_cost_is_fitted_to_the_labels(plant):
 
 
 def test_prefmpc_defaults_and_the_options_each_fit_supports():
-    defaults = (PREFMPC.fit.label_model, PREFMPC.query.acquisition, PREFMPC.query.qs_x0, PREFMPC.search.policy)
+    defaults = (
+        PREFMPC.fit.label_model,
+        PREFMPC.query.acquisition,
+        PREFMPC.query.qs_x0,
+        PREFMPC.search.policy,
+    )
     assert defaults == ("monotone", "eer", "uncertain", "search")
     assert ALConfig.flat(penalty="trace").query.acquisition == "eer"  # the label model's eer
     # without a label model eer is the cost fit's, which needs the ridge fit

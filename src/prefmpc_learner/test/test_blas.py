@@ -7,8 +7,8 @@ from threadpoolctl import ThreadpoolController, threadpool_limits
 from prefmpc_learner.blas import one_blas_thread
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.loop import drive
-from prefmpc_learner.loop.recipes import prefmpc as prefmpc_recipe
 from prefmpc_learner.loop.drive import BatchSimulator, run_direct
+from prefmpc_learner.loop.recipes import prefmpc as prefmpc_recipe
 from prefmpc_plant.model import oscillating_masses
 
 SMALL = ALConfig.flat(n_controllers=4, n_initial=6, n_pool=8, n_eval=3, iterations=2, horizon=8,

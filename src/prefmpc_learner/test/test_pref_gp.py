@@ -1,4 +1,4 @@
-"""Tests of prefmpc_learner.peers.pref_gp (Laplace pairwise GP, EUBO) against hand-checkable cases."""
+"""Tests of prefmpc_learner.peers.pref_gp (Laplace pairwise GP, EUBO) on hand-checkable cases."""
 
 import jax.numpy as jnp
 import numpy as np

@@ -77,8 +77,8 @@ def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
                                atol=1e-9)  # fmt: skip
     assert bagged.fit["bagged"]
     assert bagged.ensemble is None
-    single = fit_prefmpc(ALConfig.flat(bagging=False, label_model="none").fit, fT, fS, y, plant.A, plant.B,
-                         n_steps=N_STEPS, rng=np.random.default_rng(3))  # fmt: skip
+    single = fit_prefmpc(ALConfig.flat(bagging=False, label_model="none").fit, fT, fS, y, plant.A,
+                         plant.B, n_steps=N_STEPS, rng=np.random.default_rng(3))  # fmt: skip
     # the acquisition's fit, to rounding (a batch of 5 fits is not a batch of 1 for BLAS)
     np.testing.assert_allclose(bagged.weights, single.weights, rtol=1e-13, atol=1e-15)
 
@@ -133,8 +133,8 @@ def test_the_label_model_recipe_distils_the_cost_from_the_model_on_every_pair():
     # the cost fit of every pair labelled with the model's probability (to rounding: the
     # probabilities here are computed apart)
     p = 1.0 / (1.0 + np.exp(-fit.label_model.logit(g)))
-    plain = fit_prefmpc(ALConfig.flat(ensemble=4, label_model="none").fit, fT, fS, p, plant.A, plant.B,
-                        n_steps=N_STEPS, rng=np.random.default_rng(0))  # fmt: skip
+    plain = fit_prefmpc(ALConfig.flat(ensemble=4, label_model="none").fit, fT, fS, p, plant.A,
+                        plant.B, n_steps=N_STEPS, rng=np.random.default_rng(0))  # fmt: skip
     np.testing.assert_allclose(fit.weights, plain.weights, rtol=1e-12, atol=1e-18)
     for M in ("Q", "R", "P"):
         np.testing.assert_allclose(getattr(fit.theta, M), getattr(plain.theta, M), rtol=1e-10)

@@ -33,8 +33,8 @@ DEFAULT_MAX_ITER = 500
 
 @dataclass(frozen=True)
 class MPCConfig:
-    """The MPC node's settings; ``horizon`` is the learner's ``ALConfig.sizes.horizon`` too (one value
-    for both, under /** in graph.yaml)."""
+    """The MPC node's settings; ``horizon`` is the learner's ``ALConfig.sizes.horizon`` too (one
+    value for both, under /** in graph.yaml)."""
 
     horizon: int = DEFAULT_HORIZON
     max_iter: int = DEFAULT_MAX_ITER

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from prefmpc_common.config import settings
 from prefmpc_learner.config.al_config import ALConfig
-from prefmpc_learner.registries import STRATEGIES
+from prefmpc_learner.registries import ACQUISITIONS, QS_STATES, RECIPES, STRATEGIES
 
 DESCRIPTIONS = {
     "n_controllers": "|C^0|: random diagonal controllers",
@@ -32,14 +32,13 @@ DESCRIPTIONS = {
     "adam_steps": "paper recipe: Adam steps per fit",
     "lr": "paper recipe: Adam learning rate",
     "lbfgs_maxiter": "paper recipe: L-BFGS-B iterations",
-    "recipe": "how theta is learned: paper or prefmpc",
-    "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc eer), ud (U x D^k), "
-    "margin (U alone), bald, eer (expected error reduction) or decision (eer on the policy "
-    "search's comparisons; needs policy search); bald, eer, decision prefmpc only; computed "
-    "on the label model when there is one",
+    "recipe": f"how theta is learned: {RECIPES.help()}; or package.module:Recipe",
+    "acquisition": "pool score: auto (the recipe's: paper ud, prefmpc eer), "
+    f"{ACQUISITIONS.help()}; or package.module:Acquisition. bald, eer, decision are prefmpc "
+    "only, decision needs the policy search; computed on the label model when there is one",
     "qs_x0": "query-synthesis state: auto (the recipe's: paper farthest, prefmpc uncertain), "
-    "farthest, uniform, uncertain (expected information gain; prefmpc only) or decision "
-    "(the search's rivals as opponents too, by eer on its comparisons; needs policy search)",
+    f"{QS_STATES.help()}; or package.module:StateRule. uncertain is prefmpc only, decision "
+    "needs the policy search",
     "qs_x0_candidates": "uncertain QS: uniform states tried",
     "rho_rule": "prefmpc recipe: the penalty weight rho, scaled (rho_scale x the features' mean "
     "square) or cv (cross-validated log-likelihood of the labels)",

@@ -12,6 +12,7 @@ import sys
 
 from prefmpc_common.config import add_flags, build, given
 from prefmpc_learner.config.settings import AL_SETTINGS, FLAGS
+from prefmpc_learner.registries import RECIPES, STRATEGIES
 
 EXPERIMENT_LISTS = ("seed", "recipe", "diversity")
 """ALConfig fields that the experiment varies over its own lists (--seeds, --recipes, ...)."""
@@ -29,15 +30,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--recipes",
         default="paper,prefmpc",
-        help="comma list of paper (the paper's Section 4 recipe) and prefmpc (certified fit, "
-        "label-only choices, stabilizing theta); every strategy runs under each",
+        help=f"comma list of recipes ({RECIPES.help()}) or import paths "
+        "package.module:Recipe; every strategy runs under each",
     )
     parser.add_argument(
         "--strategies",
         default="random,pool,qs,full",
-        help="comma list of random, pool, qs, full and the peers glisp (GLISp) and prefbo "
-        "(preference BO), which learn no objective: once per noise level, named glisp, prefbo; "
-        "their budget is every label the others use, --initial-size + --iterations x --batch",
+        help=f"comma list of strategies ({STRATEGIES.help()}) or import paths "
+        "package.module:Strategy; the peers learn no objective and run once per noise level "
+        "with the label budget of the others, --initial-size + --iterations x --batch",
     )
     parser.add_argument(
         "--diversity",
@@ -88,7 +89,6 @@ def main(args: argparse.Namespace) -> int:
     from prefmpc_learner.experiment import config as ex
     from prefmpc_learner.experiment.driver import run_experiment
     from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
-    from prefmpc_learner.registries import RECIPES, STRATEGIES
 
     try:
         config = ex.ExperimentConfig(

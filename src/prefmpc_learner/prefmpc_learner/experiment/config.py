@@ -6,8 +6,8 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-from prefmpc_learner.config.al_config import RECIPE_DEFAULTS, ALConfig
 from prefmpc_common.registry import Registry, is_import_path
+from prefmpc_learner.config.al_config import RECIPE_DEFAULTS, ALConfig
 from prefmpc_learner.jsonio import jsonable
 from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
 from prefmpc_learner.registries import RECIPES, STRATEGIES, is_peer

@@ -95,9 +95,10 @@ class SearchSettings:
 
     @classmethod
     def of(cls, config: ALConfig) -> SearchSettings:
-        return cls(config.search.search_rounds, config.search.search_population, config.search.search_radius,
-                   config.search.search_checked, config.search.search_preference, config.sizes.n_steps,
-                   config.sizes.horizon, config.fit.terminal)  # fmt: skip
+        search, sizes = config.search, config.sizes
+        return cls(search.search_rounds, search.search_population, search.search_radius,
+                   search.search_checked, search.search_preference, sizes.n_steps, sizes.horizon,
+                   config.fit.terminal)  # fmt: skip
 
 
 class ExactRuns:

@@ -109,20 +109,20 @@ class ALLoop:
         rng: np.random.Generator,
         name: str | None = None,
     ) -> None:
-        if isinstance(strategy, str):
-            label, strategy = strategy, STRATEGIES.load(strategy)(config)
-        else:
-            label = strategy.name
+        selection: Strategy = (
+            STRATEGIES.load(strategy)(config) if isinstance(strategy, str) else strategy
+        )
+        label = strategy if isinstance(strategy, str) else selection.name
         self.problem = problem
         self.strategy = label
-        self.selection: Strategy = strategy
+        self.selection = selection
         self.config = config
         self.name = name or label
         self.rng = rng
         self.posterior_rng = _child_stream(rng, POSTERIOR_KEY)
         self.search_rng = _child_stream(rng, SEARCH_KEY)
         self.recipe: Recipe = RECIPES.load(config.fit.recipe)(config)
-        self.needs_posterior = strategy.needs_posterior(config)
+        self.needs_posterior = selection.needs_posterior(config)
         """Whether the strategy scores pairs under a posterior (BALD pool scores, uncertain QS
         states) rather than a point fit: the recipe then fits one."""
         pair_states = dict.fromkeys(s for pair in (*problem.initial_pairs, *problem.pool_pairs)
@@ -151,7 +151,7 @@ class ALLoop:
         self._wanted: set = set()
         self._pending: SimulateRequest | LabelRequest | None = None
         self._geometry: tuple[dict[TrajKey, int], np.ndarray] | None = None
-        self._script_iter: Iterator = strategy.script(self)
+        self._script_iter: Iterator = selection.script(self)
         self._advance()
 
     # ---- ask / tell -----------------------------------------------------------------------

@@ -29,8 +29,8 @@ The searches: `peers.glisp` and `peers.prefbo`.
 - prefbo: a Laplace pairwise GP (`prefmpc_learner.peers.pref_gp`) on the points in the unit cube,
   refitted after every label with the scales of largest evidence; the first query is a pair of
   uniform points, every later one the EUBO-best pair among the points already run and
-  ``peers.prefbo_candidates`` new uniform ones; the best is the run point of largest posterior mean (the
-  MAP). ``loss``: the mean negative log-likelihood of the labels at the MAP.
+  ``prefbo_candidates`` new uniform ones; the best is the run point of largest posterior mean
+  (the MAP). ``loss``: the mean negative log-likelihood of the labels at the MAP.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ from prefmpc_learner.experiment import _procenv
 __all__ = ["run_study"]
 
 
-def _task(study: Callable[..., dict], config: ALConfig, options: dict[str, Any], seed: int):
+def _task(study: Callable[..., dict], config: ALConfig, options: dict[str, Any], seed: int) -> dict:
     """Worker body: one seed on one BLAS thread, as the experiment's workers run theirs."""
     with threadpool_limits(1):
         return study(seed, config, **options)

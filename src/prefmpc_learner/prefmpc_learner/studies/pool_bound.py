@@ -36,6 +36,7 @@ from scipy.special import expit
 from prefmpc_learner.config.al_config import LABEL_MODELS, ALConfig, SizesConfig
 from prefmpc_learner.experiment.config import parse_seeds
 from prefmpc_learner.experiment.evaluation import Scorer, metrics_block
+from prefmpc_learner.fit.candidate import Candidate
 from prefmpc_learner.fit.prefmpc_fit import fit_prefmpc
 from prefmpc_learner.studies.oracle_pool import oracle_pool
 from prefmpc_learner.studies.oracle_study import run_study
@@ -70,14 +71,15 @@ def greedy_pool_bound(
     select_rng = np.random.default_rng([int(seed), SELECT_STREAM])
     select_x0 = np.asarray(plant.sample_x0(select_rng, n_select), dtype=float)
 
-    def fit_on(ids: list[int], given: np.ndarray, step: int, posterior: bool = False):
+    def fit_on(ids: list[int], given: np.ndarray, step: int, posterior: bool = False) -> Candidate:
         """The recipe's fit on pairs ``ids`` labelled ``given``, the rest of the pool as its
         unlabelled pairs (as `ALLoop` fits a pool run)."""
         rest = np.setdiff1d(np.arange(len(pairs)), ids)
         unlabelled = (fT[rest], fS[rest], g[rest]) if rest.size else None
         return fit_prefmpc(al.fit, fT[ids], fS[ids], given, problem.A, problem.B,
-                           n_steps=al.sizes.n_steps, rng=np.random.default_rng([int(seed), step]), posterior=posterior,
-                           profiles=g[ids], unlabelled=unlabelled)  # fmt: skip
+                           n_steps=al.sizes.n_steps, rng=np.random.default_rng([int(seed), step]),
+                           posterior=posterior, profiles=g[ids],
+                           unlabelled=unlabelled)  # fmt: skip
 
     score = Scorer(plant, al.sizes.horizon, al.sizes.n_steps, problem.C, al.sizes.eps)
 

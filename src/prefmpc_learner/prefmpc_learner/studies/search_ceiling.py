@@ -30,6 +30,7 @@ from prefmpc_learner.fit.policy_search import SearchSettings, cross_entropy, sca
 from prefmpc_learner.fit.prefmpc_fit import fit_prefmpc
 from prefmpc_learner.studies.oracle_pool import oracle_pool
 from prefmpc_learner.studies.oracle_study import run_study
+from prefmpc_mpc.theta import Theta
 
 __all__ = ["RUN", "search_ceiling"]
 
@@ -54,7 +55,8 @@ def search_ceiling(
     plant, al, problem = data.plant, data.config, data.problem
     n0 = len(problem.initial_pairs)
     start = fit_prefmpc(al.fit, data.f_first[:n0], data.f_second[:n0], data.y[:n0], problem.A,
-                        problem.B, n_steps=al.sizes.n_steps, rng=np.random.default_rng([int(seed), SELECT_STREAM, 1]),
+                        problem.B, n_steps=al.sizes.n_steps,
+                        rng=np.random.default_rng([int(seed), SELECT_STREAM, 1]),
                         profiles=data.g[:n0],
                         unlabelled=(data.f_first[n0:], data.f_second[n0:], data.g[n0:]),
                         ).theta  # fmt: skip
@@ -74,7 +76,7 @@ def search_ceiling(
     best = int(np.argmax(u_all))  # the first maximum: the start on ties
     theta = start if best == 0 else scaled_theta(start, a_all[best], plant, al.fit.terminal)
 
-    def test_of(th) -> dict[str, Any]:
+    def test_of(th: Theta) -> dict[str, Any]:
         return metrics_block(*scorer(th, data.test_x0), al.sizes.n_steps)
 
     return {

@@ -30,7 +30,8 @@ class Decision(Uncertain):
 
     def best(self, loop: ALLoop, pairs: list[tuple[TrajKey, TrajKey]]) -> int:
         model = loop.current
-        assert model is not None and model.label_model is not None  # policy search's
+        assert model is not None  # QS synthesizes after the first fit
+        assert model.label_model is not None  # the policy search's
         score = model.label_model.expected_pool_entropy(
             loop.profile_differences(pairs), model.decision
         )
