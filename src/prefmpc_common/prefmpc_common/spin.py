@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from collections.abc import Callable
 from types import FrameType
+from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -43,7 +45,12 @@ def interrupt_once(*signums: int) -> threading.Event:
     """Handle ``signums`` in Python (SIGINT before `rclpy.init`, which chains to it): set the
     returned event, and raise KeyboardInterrupt at the first signal only, so a burst of them
     (a terminal's Ctrl-C, then ``ros2 launch``'s SIGINT, a supervisor's SIGTERM) cannot
-    interrupt the cleanup that the first one started."""
+    interrupt the cleanup that the first one started.
+
+    A signal that lands while Python runs a callback whose exceptions it ignores (a garbage
+    collector callback, as JAX installs one) has its KeyboardInterrupt swallowed and printed as
+    "Exception ignored"; the unraisable hook installed here drops that print and re-arms, so
+    the next signal raises again instead of being taken for the second of a burst."""
     seen = threading.Event()
 
     def handler(signum: int, frame: FrameType | None) -> None:
@@ -52,6 +59,15 @@ def interrupt_once(*signums: int) -> threading.Event:
         if first:
             raise KeyboardInterrupt
 
+    previous = sys.unraisablehook
+
+    def unraisable(info: Any) -> None:
+        if info.exc_type is KeyboardInterrupt:
+            seen.clear()
+            return
+        previous(info)
+
+    sys.unraisablehook = unraisable
     for signum in signums:
         signal.signal(signum, handler)
     return seen
