@@ -33,6 +33,9 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
             external = True
     except KeyboardInterrupt:
         pass
+    except Exception:
+        if not interrupted_start(interrupted):
+            raise
     finally:
         quiet_cleanup()
         if node is not None:
@@ -71,6 +74,13 @@ def interrupt_once(*signums: int) -> threading.Event:
     for signum in signums:
         signal.signal(signum, handler)
     return seen
+
+
+def interrupted_start(interrupted: threading.Event) -> bool:
+    """Whether a failure is a Ctrl-C's doing: the signal came (``interrupted``) and rclpy's own
+    handler shut the context down, so a node still being built fails to create an entity
+    (RCLError: "context is invalid") instead of seeing a KeyboardInterrupt."""
+    return interrupted.is_set() and not rclpy.ok()
 
 
 def quiet_cleanup() -> None:

@@ -34,11 +34,12 @@ from rclpy.task import Future, Task
 from prefmpc_common import names, qos
 from prefmpc_common.durable_log import DurableLog
 from prefmpc_common.node import GraphNode
-from prefmpc_common.spin import interrupt_once, quiet_cleanup
+from prefmpc_common.spin import interrupt_once, interrupted_start, quiet_cleanup
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.jsonio import jsonable
+from prefmpc_learner.loop.al_loop import ALLoop
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import split_generators
 from prefmpc_learner.loop.requests import IterationRecord, SimTask, SimulateRequest
@@ -133,7 +134,9 @@ class LearnerNode(GraphNode):
         self.plant = plant_config.plant()
         rng = np.random.default_rng(self.config.sizes.seed)
         problem, generators = split_generators(self.config, self.plant, rng)
-        self.loop = make_loop(problem, self.strategy, self.config, generators[self.strategy])
+        self.loop: ALLoop = make_loop(
+            problem, self.strategy, self.config, generators[self.strategy]
+        )
         # history entries to come: one per iteration, or a peer's one per label
         peer = getattr(strategy, "peer", False)
         sizes = self.config.sizes
@@ -511,7 +514,7 @@ class LearnerNode(GraphNode):
 
 def main(args: list[str] | None = None) -> int:
     """Run one AL loop and exit: 0 when it finished, 1 when it stopped on an error."""
-    interrupt_once(signal.SIGINT)  # a burst of Ctrl-C raises once
+    interrupted = interrupt_once(signal.SIGINT)  # a burst of Ctrl-C raises once
     rclpy.init(args=args)
     node = None
     try:
@@ -521,6 +524,10 @@ def main(args: list[str] | None = None) -> int:
         return 0 if node.done.done() and node.done.exception() is None else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         return 1
+    except Exception:
+        if interrupted_start(interrupted):
+            return 1
+        raise
     finally:
         quiet_cleanup()  # no traceback from a second Ctrl-C (ros2 launch sends one)
         if node is not None:
