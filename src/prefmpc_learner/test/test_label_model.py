@@ -1,4 +1,4 @@
-"""Tests of prefmpc_learner.fit.label_model: the profile, a certified and order-free fit, lam by
+"""Tests of prefmpc_learner.fit.label_model: a certified and order-free fit, lam and the view by
 CV, expected error reduction against exact refits, the Laplace draws."""
 
 import numpy as np
@@ -6,15 +6,8 @@ import pytest
 from scipy.special import expit
 
 from prefmpc_learner.fit.information import label_entropy
-from prefmpc_learner.fit.label_model import (
-    GRAD_TOL,
-    PROFILE_FLOOR,
-    _newton,
-    fit_label_model,
-    profile,
-)
+from prefmpc_learner.fit.label_model import GRAD_TOL, View, _newton, fit_label_model
 from prefmpc_learner.fit.prefmpc_fit import cv_folds
-from prefmpc_learner.trajectory import Trajectory
 
 LAMS = (0.5, 5.0, 50.0, 500.0)
 
@@ -29,16 +22,6 @@ def _problem(n: int, noise: float, seed: int = 0):
     flip = rng.random(n) < noise
     y[flip] = 1.0 - y[flip]
     return g, y
-
-
-def test_profile_is_the_log_energy_of_outputs_then_inputs():
-    x = np.zeros((4, 2))
-    x[:, 0] = [2.0, 1.0, 0.5, 0.0]
-    u = np.array([[3.0], [0.0], [1.0]])
-    C = np.array([[1.0, 0.0]])
-    got = profile([Trajectory(x=x, u=u)], C)[0]
-    expected = np.log(np.array([4.0, 1.0, 0.25, 0.0, 9.0, 0.0, 1.0]) + PROFILE_FLOOR)
-    np.testing.assert_allclose(got, expected, rtol=1e-14)
 
 
 def test_fit_is_certified_and_a_function_of_the_labels_alone():
@@ -170,3 +153,40 @@ def test_monotone_model_equals_the_free_one_where_the_free_one_is_monotone():
     assert free.weights[:6].min() > 0.0
     mono = fit_label_model(g, y, (5.0,), cv_folds(200, 5), monotone=6)
     np.testing.assert_allclose(mono.weights, free.weights, atol=1e-7)
+
+
+def test_the_view_the_answers_need_is_chosen_by_cv_and_the_simpler_one_otherwise():
+    # answers that depend on columns 6-11 only: a view without them cannot explain them
+    rng = np.random.default_rng(7)
+    g = rng.normal(size=(80, 12))
+    truth = np.zeros(12)
+    truth[6:] = 3.0
+    y = (rng.random(80) < expit(g @ truth)).astype(float)
+    first = np.arange(6)
+    views = (View("first", first, np.ones(6)), View("all", np.arange(12), np.ones(12)))
+    model = fit_label_model(g, y, LAMS, cv_folds(80, 5), views=views)
+    assert model.view == "all"
+    assert len(model.view_cv_loglik) == 2
+    assert model.view_cv_loglik[1] > model.view_cv_loglik[0]
+    # answers the first six columns explain: the smaller view is as good and kept on ties
+    truth = np.zeros(12)
+    truth[:6] = 3.0
+    y = (rng.random(80) < expit(g @ truth)).astype(float)
+    model = fit_label_model(g, y, LAMS, cv_folds(80, 5), views=views[:1] + views[:1])
+    assert model.view == "first"
+    np.testing.assert_array_equal(model.columns, first)
+    # the model reads its own columns of any profile difference
+    np.testing.assert_allclose(model.logit(g), (g[:, first] / model.scale) @ model.weights)
+
+
+def test_a_boost_weakens_the_prior_on_its_columns():
+    g, y = _problem(40, 0.0)
+    every = np.arange(12)
+    plain = fit_label_model(g, y, (50.0,), cv_folds(40, 5), views=(View("a", every, np.ones(12)),))
+    boosted = fit_label_model(
+        g, y, (50.0,), cv_folds(40, 5), views=(View("b", every, np.full(12, 4.0)),)
+    )
+    # a boost b on every column is lam / b^2: the same fit as a 16x weaker ridge
+    weak = fit_label_model(g, y, (50.0 / 16.0,), cv_folds(40, 5))
+    np.testing.assert_allclose(boosted.logit(g), weak.logit(g), rtol=1e-6, atol=1e-9)
+    assert np.abs(boosted.logit(g)).mean() > np.abs(plain.logit(g)).mean()

@@ -8,7 +8,8 @@ import scipy.linalg
 
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.fit import policy_search
-from prefmpc_learner.fit.label_model import LabelModel, profile
+from prefmpc_learner.fit.features import ProfileLayout
+from prefmpc_learner.fit.label_model import LabelModel
 from prefmpc_learner.fit.policy_search import (
     ExactRuns,
     SearchSettings,
@@ -23,11 +24,11 @@ from prefmpc_plant.model import plant_by_name
 
 PLANT = plant_by_name("oscillating_masses")
 N = 30
+LAYOUT = ProfileLayout(N, PLANT.C.shape[0], PLANT.nu)
 
 
 def _settings(**kw) -> SearchSettings:
-    base = dict(rounds=3, population=8, radius=4.0, checked=2, preference=0.6, n_steps=N,
-                horizon=N, terminal="dare")  # fmt: skip
+    base = dict(rounds=3, population=8, radius=4.0, checked=2, preference=0.6, terminal="dare")
     return SearchSettings(**{**base, **kw})
 
 
@@ -36,7 +37,8 @@ def _model(strength: float = 1.0) -> LabelModel:
     ``strength`` scales its weights (how sharply it prefers)."""
     w = np.concatenate([np.linspace(0.1, 1.0, N + 1), np.full(N, 0.05)])
     w = strength * w * (1.0 + 0.1 * np.random.default_rng(0).random(w.size))
-    return LabelModel(w, np.ones(w.size), 1.0, np.eye(w.size), (0.0,), 0.0)
+    totals = LAYOUT.columns(("output", "input"))
+    return LabelModel(w, np.ones(w.size), 1.0, np.eye(w.size), (0.0,), 0.0, totals)
 
 
 def _theta(q: float = 1.0, r: float = 1.0):
@@ -47,8 +49,14 @@ def _x0s(n: int, scale: float = 1.0) -> np.ndarray:
     return scale * PLANT.sample_x0(np.random.default_rng(3), n)
 
 
+def _profiles(theta, x0s: np.ndarray) -> np.ndarray:
+    """The exact MPC's runs of ``theta`` from ``x0s``, as profiles."""
+    runs = simulate_batch(PLANT, theta, x0s, N, horizon=N).trajectories
+    return LAYOUT.of_trajectories(runs, PLANT.C)
+
+
 def _runs(x0s: np.ndarray) -> ExactRuns:
-    return ExactRuns(PLANT, x0s, N, N)
+    return ExactRuns(PLANT, x0s, LAYOUT, N)
 
 
 def _search(*args, **kw):
@@ -73,17 +81,16 @@ def test_the_model_is_the_mpc_where_the_inputs_are_free():
     x0s = _x0s(6, scale=0.05)
     exact = simulate_batch(PLANT, theta, x0s, N, horizon=N).trajectories
     assert max(np.abs(t.u).max() for t in exact) < float(PLANT.u_max[0])
-    model, ok = clipped_lqr_profiles(PLANT, theta.Q[None], theta.R[None], x0s, N)
+    model, ok = clipped_lqr_profiles(PLANT, theta.Q[None], theta.R[None], x0s, LAYOUT)
     assert ok.all()
-    np.testing.assert_allclose(model[0], profile(exact, PLANT.C), atol=1e-6)
+    np.testing.assert_allclose(model[0], LAYOUT.of_trajectories(exact, PLANT.C), atol=1e-6)
 
 
 def test_the_model_tracks_the_mpc_where_inputs_saturate():
     theta = _theta(q=1.0, r=1e-3)
     x0s = _x0s(40)
-    exact = utility(_model(), profile(simulate_batch(PLANT, theta, x0s, N, horizon=N)
-                                      .trajectories, PLANT.C))  # fmt: skip
-    model, _ = clipped_lqr_profiles(PLANT, theta.Q[None], theta.R[None], x0s, N)
+    exact = utility(_model(), _profiles(theta, x0s))
+    model, _ = clipped_lqr_profiles(PLANT, theta.Q[None], theta.R[None], x0s, LAYOUT)
     approx = utility(_model(), model[0])
     assert abs(approx.mean() - exact.mean()) < 0.05 * abs(exact.mean())
 
@@ -97,8 +104,7 @@ def test_search_improves_on_the_fit_and_is_a_function_of_its_inputs():
     assert report["search_preference"] >= 0.6
     assert report["search_pick"] > 0
     assert report["search_max_log_scale"] <= 4.0
-    exact = [utility(model, profile(simulate_batch(PLANT, th, x0s, N, horizon=N).trajectories,
-                                    PLANT.C)).mean() for th in (got, theta)]  # fmt: skip
+    exact = [utility(model, _profiles(th, x0s)).mean() for th in (got, theta)]
     assert exact[0] - exact[1] == pytest.approx(report["search_gain"], rel=1e-9)
     assert check_theta(PLANT, got, N).stable
     np.testing.assert_allclose(np.trace(got.Q) + np.trace(got.R), 8.0)  # normalized
@@ -188,12 +194,12 @@ def test_the_decision_is_every_rival_against_the_pick():
     assert len(found.rivals) == settings.checked + 1  # the fit, the checked, the incumbent
     assert all(th is not found.theta for th in found.rivals)
     assert any(th is fit for th in found.rivals) or found.theta is fit
-    prof = lambda th: profile(simulate_batch(PLANT, th, x0s, N, horizon=N).trajectories,  # noqa: E731
-                              PLANT.C)  # fmt: skip
-    expected = np.concatenate([prof(th) - prof(found.theta) for th in found.rivals])
+    expected = np.concatenate(
+        [_profiles(th, x0s) - _profiles(found.theta, x0s) for th in found.rivals]
+    )
     np.testing.assert_allclose(found.decision, expected, atol=1e-9)
     # the decision's mean logit per rival is the pick's mean utility gain over it
     z = model.logit(found.decision).reshape(len(found.rivals), -1).mean(axis=1)
-    gains = np.array([utility(model, prof(found.theta)).mean() - utility(model, prof(th)).mean()
-                      for th in found.rivals])  # fmt: skip
+    picked = utility(model, _profiles(found.theta, x0s)).mean()
+    gains = np.array([picked - utility(model, _profiles(th, x0s)).mean() for th in found.rivals])
     np.testing.assert_allclose(z, gains, rtol=1e-9, atol=1e-12)

@@ -7,13 +7,14 @@ import pytest
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.fit import diagonal_fit
 from prefmpc_learner.fit.diagonal_fit import diagonal_columns
+from prefmpc_learner.fit.features import ProfileLayout
 from prefmpc_learner.fit.prefmpc_fit import fit_prefmpc, scaled_rho
 from prefmpc_learner.fit.surrogate import features
 from prefmpc_learner.loop.acquisitions.eer import expected_pool_entropy
 from prefmpc_learner.trajectory import Trajectory
 from prefmpc_plant.model import oscillating_masses
 
-N_STEPS = ALConfig().sizes.n_steps
+LAYOUT = ProfileLayout(ALConfig().sizes.n_steps, 3, 2)
 
 
 def _data(scale: float, n: int = 30):
@@ -44,7 +45,7 @@ def test_prefmpc_theta_is_unit_free():
     config = ALConfig.flat(label_model="none")
     fT, fS, y = _data(1.0)
     a = fit_prefmpc(
-        config.fit, fT, fS, y, plant.A, plant.B, n_steps=N_STEPS, rng=np.random.default_rng(0)
+        config.fit, fT, fS, y, plant.A, plant.B, layout=LAYOUT, rng=np.random.default_rng(0)
     )
     b = fit_prefmpc(
         config.fit,
@@ -53,7 +54,7 @@ def test_prefmpc_theta_is_unit_free():
         y,
         plant.A,
         plant.B,
-        n_steps=N_STEPS,
+        layout=LAYOUT,
         rng=np.random.default_rng(0),
     )
     assert b.fit["rho"] == pytest.approx(1e4 * a.fit["rho"], rel=1e-12)
@@ -66,7 +67,7 @@ def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
     config = ALConfig.flat(ensemble=4, label_model="none")
     fT, fS, y = _data(1.0)
     bagged = fit_prefmpc(
-        config.fit, fT, fS, y, plant.A, plant.B, n_steps=N_STEPS, rng=np.random.default_rng(3)
+        config.fit, fT, fS, y, plant.A, plant.B, layout=LAYOUT, rng=np.random.default_rng(3)
     )
     counts = np.random.default_rng(3).multinomial(y.size, np.full(y.size, 1 / y.size), size=4)
     rho = scaled_rho(config.fit, fT, fS, nu=2)
@@ -78,7 +79,7 @@ def test_bagged_theta_is_the_mean_of_the_normalized_bootstrap_fits():
     assert bagged.fit["bagged"]
     assert bagged.ensemble is None
     single = fit_prefmpc(ALConfig.flat(bagging=False, label_model="none").fit, fT, fS, y, plant.A,
-                         plant.B, n_steps=N_STEPS, rng=np.random.default_rng(3))  # fmt: skip
+                         plant.B, layout=LAYOUT, rng=np.random.default_rng(3))  # fmt: skip
     # the acquisition's fit, to rounding (a batch of 5 fits is not a batch of 1 for BLAS)
     np.testing.assert_allclose(bagged.weights, single.weights, rtol=1e-13, atol=1e-15)
 
@@ -121,12 +122,12 @@ def test_the_label_model_recipe_distils_the_cost_from_the_model_on_every_pair():
     g = np.random.default_rng(5).normal(size=(40, 61))
     with pytest.raises(ValueError, match="profiles"):
         fit_prefmpc(
-            config.fit, fT, fS, y, plant.A, plant.B, n_steps=N_STEPS, rng=np.random.default_rng(0)
+            config.fit, fT, fS, y, plant.A, plant.B, layout=LAYOUT, rng=np.random.default_rng(0)
         )
     labelled = slice(0, 25)
     rest = slice(25, 40)
     fit = fit_prefmpc(config.fit, fT[labelled], fS[labelled], y[labelled], plant.A, plant.B,
-                      n_steps=N_STEPS, rng=np.random.default_rng(0), profiles=g[labelled],
+                      layout=LAYOUT, rng=np.random.default_rng(0), profiles=g[labelled],
                       unlabelled=(fT[rest], fS[rest], g[rest]))  # fmt: skip
     assert fit.fit["n_rows"] == 40
     assert fit.label_model is not None
@@ -134,7 +135,7 @@ def test_the_label_model_recipe_distils_the_cost_from_the_model_on_every_pair():
     # probabilities here are computed apart)
     p = 1.0 / (1.0 + np.exp(-fit.label_model.logit(g)))
     plain = fit_prefmpc(ALConfig.flat(ensemble=4, label_model="none").fit, fT, fS, p, plant.A,
-                        plant.B, n_steps=N_STEPS, rng=np.random.default_rng(0))  # fmt: skip
+                        plant.B, layout=LAYOUT, rng=np.random.default_rng(0))  # fmt: skip
     np.testing.assert_allclose(fit.weights, plain.weights, rtol=1e-12, atol=1e-18)
     for M in ("Q", "R", "P"):
         np.testing.assert_allclose(getattr(fit.theta, M), getattr(plain.theta, M), rtol=1e-10)

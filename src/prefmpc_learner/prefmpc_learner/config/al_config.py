@@ -41,7 +41,7 @@ __all__ = [
     "SizesConfig",
 ]
 
-LABEL_MODELS = ("none", "profile", "monotone")
+LABEL_MODELS = ("none", "profile", "monotone", "components")
 POLICIES = ("fit", "search")
 TERMINALS = ("dare", "learned")
 RHO_RULES = ("scaled", "cv")
@@ -114,8 +114,9 @@ class FitConfig:
     ``label_model`` (prefmpc recipe): "profile" (the labels train a model of the answers,
     `prefmpc_learner.fit.label_model`, its ridge chosen from ``label_lams`` by CV; the cost is
     distilled from that model's probabilities on every simulated pair), "monotone" (the same
-    with its output weights >= 0) or "none" (the cost is fitted to the labels); "auto" is the
-    recipe's own (`RECIPE_DEFAULTS`).
+    with its output weights >= 0), "components" (monotone, and able to tell each output and
+    input, the input's rate and overshoot apart, `fit.features`, the view chosen by CV) or
+    "none" (the cost is fitted to the labels); "auto" is the recipe's own (`RECIPE_DEFAULTS`).
     """
 
     recipe: str = "prefmpc"

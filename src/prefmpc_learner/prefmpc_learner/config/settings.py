@@ -53,8 +53,9 @@ DESCRIPTIONS = {
     "bagging": "prefmpc recipe: the MPC gets the mean of the bootstrap ensemble's normalized fits",
     "label_model": "model of the answers the cost is distilled from: auto (the recipe's: paper "
     "none, prefmpc monotone), monotone (profile with non-negative output weights), profile "
-    "(logistic on the runs' log output and input energy per step) or none (the cost is fitted "
-    "to the labels)",
+    "(logistic on the runs' log output and input energy per step), components (monotone, "
+    "each output and input, the input rate and overshoot too, the view chosen by CV) or none "
+    "(the cost is fitted to the labels)",
     "label_lams": "prefmpc recipe: ridge weights of the label model, chosen from by CV",
     "policy": "the MPC's theta: auto (the recipe's: search with a label model, else fit), search "
     "(the theta near the fit whose closed loops the label model likes best) or fit",

@@ -100,22 +100,52 @@ def _gap(d: np.ndarray, g: np.ndarray, rho: np.ndarray) -> np.ndarray:
     return np.sum(np.where(inside, g * g / (4.0 * r), g * d - r * d * d), axis=-1)
 
 
+def _newton_dense(
+    G: np.ndarray, curv: np.ndarray, r: np.ndarray, free: np.ndarray, g: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The projected Newton direction on the free coordinates, and the Hessians (K, m, m)."""
+    m = G.shape[1]
+    eye = np.eye(m)
+    H = (G.T[None] * curv[:, None, :]) @ G + 2.0 * r[:, None, None] * eye
+    Hf = np.where(free[:, :, None] & free[:, None, :], H, eye)
+    return -np.linalg.solve(Hf, np.where(free, g, 0.0)[:, :, None])[:, :, 0], H
+
+
+def _newton_low_rank(
+    G: np.ndarray, curv: np.ndarray, r: np.ndarray, free: np.ndarray, g: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`_newton_dense` with fewer rows n than unknowns m: the free block of G' C G + 2 r I
+    inverted by the Woodbury identity in the n-dimensional row space (A = C^1/2 G_free,
+    (A'A + 2r I)^-1 v = (v - A'(A A' + 2r I)^-1 A v) / 2r), and, instead of the Hessians,
+    the row-space matrices (K, n, n) whose largest eigenvalue (plus 2r) is the Hessian's."""
+    A = np.sqrt(curv)[:, :, None] * G[None] * free[:, None, :]  # (K, n, m)
+    v = np.where(free, g, 0.0)
+    two_r = 2.0 * r[:, None, None]
+    M = A @ np.swapaxes(A, 1, 2) + two_r * np.eye(G.shape[0])
+    Av = np.einsum("knm,km->kn", A, v)
+    direction = v - np.einsum("knm,kn->km", A, np.linalg.solve(M, Av[:, :, None])[:, :, 0])
+    full = np.sqrt(curv)[:, :, None] * G[None]
+    return -direction / two_r[:, :, 0], full @ np.swapaxes(full, 1, 2)
+
+
 def solve_nonnegative(
     G: np.ndarray, y: np.ndarray, S: np.ndarray, rho: np.ndarray, iterations: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Projected Newton for every (weights, rho) row; returns d, F, gap, steps per problem.
 
     A problem stops once its certified distance to the minimiser is below `STOP_DISTANCE` or a
-    step changes nothing; each step works on the problems still running only. A row's result
-    can differ in its last bits with the rows beside it (BLAS takes other kernels for other
-    batch sizes), never by more than rounding.
+    step changes nothing; each step works on the problems still running only. With fewer rows
+    than unknowns (a model of a few answers on many features) the Newton step is solved in the
+    row space (`_newton_low_rank`), the same step to rounding at a fraction of the cost. A
+    row's result can differ in its last bits with the rows beside it (BLAS takes other kernels
+    for other batch sizes), never by more than rounding.
     """
     K, m = S.shape[0], G.shape[1]
+    low_rank = G.shape[0] < m
     s = S / S.sum(axis=1, keepdims=True)
     D = np.ones((K, m))
     steps = np.zeros(K, dtype=int)
     running = np.ones(K, dtype=bool)
-    eye = np.eye(m)
     for _ in range(iterations):
         idx = np.flatnonzero(running)
         if idx.size == 0:
@@ -128,9 +158,8 @@ def solve_nonnegative(
         scale = STOP_DISTANCE * np.maximum(1.0, d.max(axis=1))
         converged = _gap(d, g, r) <= r * scale * scale
         free = ~((d <= 1e-14) & (g > 0.0))
-        H = (G.T[None] * (sk * p * (1.0 - p))[:, None, :]) @ G + 2.0 * r[:, None, None] * eye
-        Hf = np.where(free[:, :, None] & free[:, None, :], H, eye)
-        newton = -np.linalg.solve(Hf, np.where(free, g, 0.0)[:, :, None])[:, :, 0]
+        step = _newton_low_rank if low_rank else _newton_dense
+        newton, H = step(G, sk * p * (1.0 - p), r, free, g)
         # active coordinates go to their bound exactly (a leftover 1e-14 would keep the
         # certificate's g_i d_i term, and the stop, from reaching rounding level)
         dx = np.where(free, newton, -d)
@@ -143,7 +172,8 @@ def solve_nonnegative(
         ok = f1 <= f0 + 1e-4 * np.sum((new - d) * g, axis=1)
         rest = np.flatnonzero(~ok)
         if rest.size:
-            dirs = np.stack([dx[rest], -g[rest] / np.linalg.eigvalsh(H[rest])[:, -1:]], axis=1)
+            top = np.linalg.eigvalsh(H[rest])[:, -1:] + (2.0 * r[rest, None] if low_rank else 0.0)
+            dirs = np.stack([dx[rest], -g[rest] / top], axis=1)
             trials = d[rest, None, None, :] + STEPS[None, None, :, None] * dirs[:, :, None, :]
             trials = np.maximum(trials, 0.0).reshape(rest.size, -1, m)
             ft = _objective(trials @ G.T, trials, y, sk[rest, None, :], r[rest, None])

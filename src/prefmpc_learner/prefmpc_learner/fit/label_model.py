@@ -19,7 +19,15 @@ are what the cost fit receives, so their calibration is the criterion). The fit 
 Newton method to a gradient norm of at most ``GRAD_TOL``; strong convexity bounds the distance
 to the unique optimum by |grad| / lam, reported as ``distance_bound``.
 
-The monotone form (``monotone``: prefmpc's default, "monotone" in `ALConfig.label_model`)
+The profile is `fit.features.ProfileLayout`'s: the first model reads its "output" and "input"
+blocks (the runs' total output and input energy per step); "components" in
+`FitConfig.label_model` reads every block (each output and input alone, the input rate, the
+overshoot), as one of several views (`View`) whose choice is the cross-validated
+log-likelihood of the answers, with the first model's view among them: a taste that the
+totals explain keeps today's model, one about a single output, the input's motion or crossing
+the target finds the weights that tell it (`views_of`).
+
+The monotone form (``monotone``: prefmpc's first default, "monotone" in `FitConfig.label_model`)
 constrains the output weights >= 0: a run that is closer to the target at a step is never
 dispreferred for it. Unconstrained, 15% of the output weights came out negative on seeds
 100-119 (20 and 40 labels, 10% flipped), which the policy search (`policy_search`) can exploit
@@ -39,32 +47,55 @@ import numpy as np
 from scipy.special import expit
 
 from prefmpc_learner.fit.diagonal_fit import ITERATIONS, solve_nonnegative
+from prefmpc_learner.fit.features import ProfileLayout
 from prefmpc_learner.fit.information import label_entropy
-from prefmpc_learner.trajectory import Trajectory
 
-__all__ = ["GRAD_TOL", "PROFILE_FLOOR", "LabelModel", "fit_label_model", "profile"]
+__all__ = [
+    "COMPONENT_BOOSTS",
+    "GRAD_TOL",
+    "LabelModel",
+    "View",
+    "fit_label_model",
+    "views_of",
+]
 
-PROFILE_FLOOR = 1e-12
-"""Added to the energies before the logarithm: an output or input below 1e-6 (in its units)
-counts as zero, so an exactly settled run gives finite features."""
 GRAD_TOL = 1e-10
 """Gradient norm at which the Newton method stops (the loss is a sum over the labels)."""
+COMPONENT_BOOSTS = (0.25, 1.0)
+"""The prior strength of the component blocks against the totals in the "components" views:
+their columns scaled by this (a ridge weight lam / boost^2 on their weights)."""
 
 
-def profile(trajs: Sequence[Trajectory], C: np.ndarray) -> np.ndarray:
-    """(n, 2N + 1): log(||C x_t||^2 + floor) for t = 0..N, then log(||u_t||^2 + floor) for
-    t = 0..N-1: what a person sees on the run's plot, step by step."""
-    y = np.stack([t.x for t in trajs]) @ np.asarray(C, dtype=float).T
-    u = np.stack([t.u for t in trajs])
-    energy = np.concatenate([np.sum(y * y, axis=2), np.sum(u * u, axis=2)], axis=1)
-    return np.log(energy + PROFILE_FLOOR)
+@dataclass(frozen=True, eq=False)
+class View:
+    """Which columns of the profile a model reads (``columns``), each multiplied by ``boost``
+    after its scaling to [-1, 1] (a larger boost, a weaker prior on its weight)."""
+
+    name: str
+    columns: np.ndarray
+    boost: np.ndarray
+
+
+def views_of(layout: ProfileLayout, label_model: str) -> tuple[View, ...]:
+    """The views a ``label_model`` ("profile", "monotone", "components") chooses among: the
+    totals alone, and for "components" every block with the component blocks at each of
+    `COMPONENT_BOOSTS`."""
+    totals = layout.columns(("output", "input"))
+    views = [View("totals", totals, np.ones(totals.size))]
+    if label_model == "components":
+        every = layout.columns(layout.blocks)
+        extra = ~np.isin(every, totals)
+        for boost in COMPONENT_BOOSTS:
+            views.append(View(f"components@{boost:g}", every, np.where(extra, boost, 1.0)))
+    return tuple(views)
 
 
 @dataclass(frozen=True, eq=False)
 class LabelModel:
-    """A fitted label model: ``weights`` on the scaled profile differences, their ``scale``,
-    the ridge ``lam`` chosen, its CV log-likelihoods, and the fit's certificate
-    ``distance_bound`` >= ||w - w*|| (strong convexity with modulus lam)."""
+    """A fitted label model: ``weights`` on the scaled profile differences of its ``view``'s
+    columns (``columns``, divided by ``scale``), the ridge ``lam`` chosen, the view's CV
+    log-likelihoods (per lam), every view's best (``view_cv_loglik``), and the fit's
+    certificate ``distance_bound`` >= ||w - w*|| (strong convexity with modulus lam)."""
 
     weights: np.ndarray
     scale: np.ndarray
@@ -72,25 +103,37 @@ class LabelModel:
     hessian: np.ndarray
     cv_loglik: tuple[float, ...]
     distance_bound: float
+    columns: np.ndarray | None = None
+    view: str = "totals"
+    view_cv_loglik: tuple[float, ...] = ()
+
+    def features(self, g: np.ndarray) -> np.ndarray:
+        """The model's scaled features of profiles or profile differences ``g`` (..., P)."""
+        g = np.asarray(g, dtype=float)
+        return (g if self.columns is None else g[..., self.columns]) / self.scale
 
     def logit(self, g: np.ndarray) -> np.ndarray:
         """z with P(first preferred) = expit(z), for profile differences ``g`` (m, P)."""
-        return (np.asarray(g, dtype=float) / self.scale) @ self.weights
+        return self.features(g) @ self.weights
+
+    def utility(self, profiles: np.ndarray) -> np.ndarray:
+        """u of runs of ``profiles``: P(T1 preferred to T2) = expit(u(T1) - u(T2))."""
+        return -self.features(profiles) @ self.weights
 
     def sample_logits(self, g: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
         """(n, m) logits under ``n`` draws of the Laplace posterior N(w, H^-1) at the fit."""
         L = np.linalg.cholesky(np.linalg.inv(self.hessian))
         draws = self.weights + rng.standard_normal((n, self.weights.size)) @ L.T
-        return draws @ (np.asarray(g, dtype=float) / self.scale).T
+        return draws @ self.features(g).T
 
     def expected_pool_entropy(self, g: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
-        """Expected error reduction for this model (as `recipes.expected_pool_entropy` for the
-        cost fit): for each candidate c of ``g`` (m, P), E over y_c ~ expit(z_c) of the total
-        label entropy of the ``target`` comparisons (profile differences; default the
-        candidates themselves) after adding (c, y_c), the refit one Newton step from this
+        """Expected error reduction for this model (as `acquisitions.eer.expected_pool_entropy`
+        for the cost fit): for each candidate c of ``g`` (m, P), E over y_c ~ expit(z_c) of
+        the total label entropy of the ``target`` comparisons (profile differences; default
+        the candidates themselves) after adding (c, y_c), the refit one Newton step from this
         optimum (exact for the quadratic model of the loss there)."""
-        X = np.asarray(g, dtype=float) / self.scale
-        T = X if target is None else np.asarray(target, dtype=float) / self.scale
+        X = self.features(g)
+        T = X if target is None else self.features(target)
         p = expit(X @ self.weights)
         # (H + a x x')^-1 x = H^-1 x / (1 + a x' H^-1 x) (Sherman-Morrison), a = p (1 - p)
         Hx = np.linalg.solve(self.hessian, X.T).T
@@ -103,8 +146,10 @@ class LabelModel:
 
     def report(self) -> dict[str, object]:
         return {
+            "label_model_view": self.view,
             "label_model_lam": self.lam,
             "label_model_cv_loglik": list(self.cv_loglik),
+            "label_model_view_cv_loglik": list(self.view_cv_loglik),
             "label_model_distance_bound": self.distance_bound,
         }
 
@@ -144,20 +189,50 @@ def _newton(X: np.ndarray, y: np.ndarray, lam: float) -> tuple[np.ndarray, np.nd
 
 
 def _monotone_fits(
-    X: np.ndarray, y: np.ndarray, masks: np.ndarray, lams: np.ndarray, n_out: int
+    X: np.ndarray, y: np.ndarray, masks: np.ndarray, lams: np.ndarray, monotone: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every (training mask, lam) fit of the monotone model in one batched projected Newton
-    call (`diagonal_fit`'s solver): the first ``n_out`` weights >= 0, the others free (each
-    the difference of two non-negative parts; the ridge makes one of them 0 at the optimum, so
-    the penalty is lam/2 ||w||^2). Returns the weights (K, P) and distance bounds (K,)."""
-    G = np.hstack([X, -X[:, n_out:]])
+    call (`diagonal_fit`'s solver): the weights of the ``monotone`` columns >= 0, the others
+    free (each the difference of two non-negative parts; the ridge makes one of them 0 at the
+    optimum, so the penalty is lam/2 ||w||^2). Returns the weights (K, P) and distance bounds
+    (K,)."""
+    free = np.flatnonzero(~monotone)
+    G = np.hstack([X, -X[:, free]])
     n_train = masks.sum(axis=1)
     rho = lams / (2.0 * n_train)  # the solver's objective is the mean loss + rho ||d||^2
     d, _, gap, _ = solve_nonnegative(G, y, masks, rho, ITERATIONS)
     w = d[:, : X.shape[1]].copy()
-    w[:, n_out:] -= d[:, X.shape[1] :]
+    w[:, free] -= d[:, X.shape[1] :]
     # gap bounds the mean objective's excess; its modulus is 2 rho, and ||dw|| <= sqrt(2) ||dd||
     return w, np.sqrt(2.0 * np.maximum(gap, 0.0) / rho)
+
+
+def _view_scores(
+    X: np.ndarray,
+    y: np.ndarray,
+    lams: np.ndarray,
+    folds: np.ndarray,
+    monotone: np.ndarray | None,
+) -> tuple[list[float], np.ndarray | None, np.ndarray | None]:
+    """The K-fold CV log-likelihood of each lam on features ``X``, and (monotone) every fold's
+    and the whole data's fits, (n_folds + 1) x lams rows, with their distance bounds."""
+    k = int(folds.max()) + 1
+    n_folds = k if k > 1 else 0
+    W = dist = None
+    if monotone is not None:
+        masks = np.array([*(folds != f for f in range(n_folds)), np.ones(y.size, bool)], float)
+        W, dist = _monotone_fits(X, y, np.repeat(masks, lams.size, axis=0),
+                                 np.tile(lams, masks.shape[0]), monotone)  # fmt: skip
+    scores = []
+    for j, lam in enumerate(lams):
+        total = 0.0
+        for f in range(n_folds):
+            held = folds == f
+            w = W[f * lams.size + j] if W is not None else _newton(X[~held], y[~held], lam)[0]
+            z = X[held] @ w
+            total += float(np.sum(y[held] * z - np.logaddexp(0.0, z)))
+        scores.append(total / y.size)
+    return scores, W, dist
 
 
 def fit_label_model(
@@ -166,42 +241,50 @@ def fit_label_model(
     lams: Sequence[float],
     folds: np.ndarray,
     *,
-    monotone: int = 0,
+    monotone: int | np.ndarray = 0,
+    views: Sequence[View] | None = None,
 ) -> LabelModel:
     """The label model of labels ``y`` (1: first preferred; 0.5: tie) on profile differences
-    ``g`` (n, P), ``lam`` by the CV log-likelihood over ``lams`` with fold ``folds[i]`` of
-    label i (ties: the larger lam). ``monotone`` > 0: the first that many weights (the
-    outputs' steps) are constrained >= 0, so the model never prefers a run for being farther
-    from the target at some step."""
+    ``g`` (n, P): for each of ``views`` (default: every column) and each lam of ``lams``, the
+    K-fold cross-validated log-likelihood with fold ``folds[i]`` of label i; the best pair
+    kept (ties: the earlier view, then the larger lam). ``monotone``: a mask of the columns of
+    ``g`` whose weights are constrained >= 0 (an int k: the first k), so the model never
+    prefers a run for being farther from the target at some step; 0: none."""
     g = np.asarray(g, dtype=float)
     y = np.asarray(y, dtype=float)
-    scale = np.abs(g).max(axis=0)
-    scale = np.where(scale > 0.0, scale, 1.0)
-    X = g / scale
+    if isinstance(monotone, (int, np.integer)):
+        mono = np.arange(g.shape[1]) < monotone if monotone else None
+    else:
+        mono = np.asarray(monotone, dtype=bool)
+    if views is None:
+        every = np.arange(g.shape[1])
+        views = (View("all", every, np.ones(every.size)),)
+    lam_arr = np.asarray(lams, dtype=float)
     k = int(folds.max()) + 1
     n_folds = k if k > 1 else 0
-    lam_arr = np.asarray(lams, dtype=float)
-    if monotone:
-        masks = np.array([*(folds != f for f in range(n_folds)), np.ones(y.size, bool)], float)
-        W, dist = _monotone_fits(X, y, np.repeat(masks, lam_arr.size, axis=0),
-                                 np.tile(lam_arr, masks.shape[0]), monotone)  # fmt: skip
-    scores = []
-    for j, lam in enumerate(lams):
-        total = 0.0
-        for f in range(n_folds):
-            held = folds == f
-            w = W[f * lam_arr.size + j] if monotone else _newton(X[~held], y[~held], lam)[0]
-            z = X[held] @ w
-            total += float(np.sum(y[held] * z - np.logaddexp(0.0, z)))
-        scores.append(total / y.size)
-    rounded = np.round(scores, 12)
-    best = max(range(len(lams)), key=lambda j: (rounded[j], lams[j]))
-    lam = float(lams[best])
-    if monotone:
-        w, distance = W[n_folds * lam_arr.size + best], float(dist[n_folds * lam_arr.size + best])
+    fitted = []
+    for view in views:
+        raw = np.abs(g[:, view.columns]).max(axis=0)
+        scale = np.where(raw > 0.0, raw, 1.0) / view.boost
+        X = g[:, view.columns] / scale
+        vmono = None if mono is None else mono[view.columns]
+        scores, W, dist = _view_scores(X, y, lam_arr, folds, vmono)
+        fitted.append((view, scale, X, vmono, scores, W, dist))
+    rounded = [np.round(f[4], 12) for f in fitted]
+    v, best = max(
+        ((v, j) for v in range(len(views)) for j in range(lam_arr.size)),
+        key=lambda vj: (rounded[vj[0]][vj[1]], -vj[0], lam_arr[vj[1]]),
+    )
+    view, scale, X, vmono, scores, W, dist = fitted[v]
+    lam = float(lam_arr[best])
+    if W is not None and dist is not None:
+        row = n_folds * lam_arr.size + best
+        w, distance = W[row], float(dist[row])
         p = expit(X @ w)
         H = (X.T * (p * (1.0 - p))) @ X + lam * np.eye(X.shape[1])
     else:
         w, H, grad_norm = _newton(X, y, lam)
         distance = grad_norm / lam
-    return LabelModel(w, scale, lam, H, tuple(scores), distance)
+    columns = None if view.columns.size == g.shape[1] and view.name == "all" else view.columns
+    return LabelModel(w, scale, lam, H, tuple(scores), distance, columns, view.name,
+                      tuple(max(f[4]) for f in fitted))  # fmt: skip

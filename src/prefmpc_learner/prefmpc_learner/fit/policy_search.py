@@ -51,7 +51,8 @@ from scipy.special import expit
 
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.fit.candidate import Candidate
-from prefmpc_learner.fit.label_model import PROFILE_FLOOR, LabelModel, profile
+from prefmpc_learner.fit.features import ProfileLayout
+from prefmpc_learner.fit.label_model import LabelModel
 from prefmpc_learner.trajectory import simulate_batch
 from prefmpc_mpc.stability import dare_terminal, normalized
 from prefmpc_mpc.theta import Theta
@@ -89,15 +90,13 @@ class SearchSettings:
     radius: float
     checked: int
     preference: float
-    n_steps: int
-    horizon: int
     terminal: str
 
     @classmethod
     def of(cls, config: ALConfig) -> SearchSettings:
-        search, sizes = config.search, config.sizes
+        search = config.search
         return cls(search.search_rounds, search.search_population, search.search_radius,
-                   search.search_checked, search.search_preference, sizes.n_steps, sizes.horizon,
+                   search.search_checked, search.search_preference,
                    config.fit.terminal)  # fmt: skip
 
 
@@ -108,22 +107,22 @@ class ExactRuns:
     simulation is deterministic, so a kept profile is, to the bit, the one a new simulation
     would give."""
 
-    def __init__(self, plant: Any, x0s: np.ndarray, n_steps: int, horizon: int) -> None:
-        self.plant, self.n_steps, self.horizon = plant, n_steps, horizon
+    def __init__(self, plant: Any, x0s: np.ndarray, layout: ProfileLayout, horizon: int) -> None:
+        self.plant, self.layout, self.horizon = plant, layout, horizon
         self.x0s = np.array(x0s, dtype=float)
         self._C = np.asarray(plant.C, dtype=float)
         self._kept: list[tuple[Theta, np.ndarray]] = []
 
     def profiles(self, thetas: list[Theta]) -> list[np.ndarray]:
-        """`label_model.profile` of the runs of each of ``thetas`` (S, 2N + 1), simulated
+        """The profiles (`fit.features`) of the runs of each of ``thetas`` (S, P), simulated
         unless kept."""
         out = []
         for th in thetas:
             prof = next((p for t, p in self._kept if t is th), None)
             if prof is None:
-                runs = simulate_batch(self.plant, th, self.x0s, self.n_steps,
+                runs = simulate_batch(self.plant, th, self.x0s, self.layout.n_steps,
                                       horizon=self.horizon)  # fmt: skip
-                prof = profile(runs.trajectories, self._C)
+                prof = self.layout.of_trajectories(runs.trajectories, self._C)
                 self._kept.append((th, prof))
             out.append(prof)
         return out
@@ -146,8 +145,8 @@ class SearchResult:
 
 
 def utility(model: LabelModel, profiles: np.ndarray) -> np.ndarray:
-    """u of each run of ``profiles`` (n, 2N + 1): expit(u(T1) - u(T2)) = P(T1 preferred)."""
-    return -(np.asarray(profiles, dtype=float) / model.scale) @ model.weights
+    """u of each run of ``profiles`` (n, P): expit(u(T1) - u(T2)) = P(T1 preferred)."""
+    return model.utility(profiles)
 
 
 def _dare_batch(
@@ -177,19 +176,22 @@ def _dare_batch(
 
 
 def clipped_lqr_profiles(
-    plant: Any, Qs: np.ndarray, Rs: np.ndarray, x0s: np.ndarray, n_steps: int
+    plant: Any, Qs: np.ndarray, Rs: np.ndarray, x0s: np.ndarray, layout: ProfileLayout
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(profiles (K, S, 2N + 1), ok (K,)): `label_model.profile` of the closed loops
+    """(profiles (K, S, P), ok (K,)): the ``layout`` profiles of the closed loops
     u = clip(K_k x) from every row of ``x0s`` (S, nx), K_k the LQR gain of (Q_k, R_k) on
-    ``plant``; ok False where the DARE was not solved (those profiles are meaningless).
+    ``plant``, for ``layout.n_steps`` steps; ok False where the DARE was not solved (those
+    profiles are meaningless).
 
     The K x S states are the columns of one (nx, K S) matrix, so the plant's products are one
     gemm per step and the K gains one broadcast product: a few large operations per step
-    instead of many small batched ones (about 1.6 times faster at K = 16, S = 64)."""
+    instead of many small batched ones (about 1.6 times faster at K = 16, S = 64). The outputs
+    and inputs of every step are kept, (T, ny or nu, K S), and made profiles at the end."""
     A, B, C = (np.asarray(getattr(plant, m), dtype=float) for m in ("A", "B", "C"))
     u_lo, u_hi = (
         np.asarray(getattr(plant, m), dtype=float)[:, None, None] for m in ("u_min", "u_max")
     )
+    n_steps = layout.n_steps
     P, ok = _dare_batch(A, B, Qs, Rs)
     BtP = B.T @ P
     gain = -np.linalg.solve(Rs + BtP @ B, BtP @ A)  # (K, nu, nx)
@@ -198,27 +200,23 @@ def clipped_lqr_profiles(
     gain_t = np.ascontiguousarray(gain.transpose(1, 2, 0))[:, :, :, None]  # (nu, nx, K, 1)
     X = np.empty((nx, K * S))
     X.reshape(nx, K, S)[:] = np.asarray(x0s, dtype=float).T[:, None, :]
-    X_next, Y = np.empty_like(X), np.empty((C.shape[0], K * S))
+    X_next = np.empty_like(X)
+    Y = np.empty((n_steps + 1, C.shape[0], K * S))
+    U = np.empty((n_steps, nu, K * S))
     terms = np.empty((nu, nx, K, S))
-    energy = np.empty((2 * n_steps + 1, K * S))  # ||y_t||^2 for t = 0..N, then ||u_t||^2
     for t in range(n_steps + 1):
-        np.matmul(C, X, out=Y)
-        np.square(Y, out=Y)
-        Y.sum(axis=0, out=energy[t])
+        np.matmul(C, X, out=Y[t])
         if t == n_steps:
             break
         np.multiply(gain_t, X.reshape(1, nx, K, S), out=terms)
-        U = terms.sum(axis=1)
-        np.clip(U, u_lo, u_hi, out=U)
-        U = U.reshape(nu, K * S)
+        Ut = U[t].reshape(nu, K, S)
+        terms.sum(axis=1, out=Ut)
+        np.clip(Ut, u_lo, u_hi, out=Ut)
         np.matmul(A, X, out=X_next)
-        X_next += B @ U
-        np.square(U, out=U)
-        U.sum(axis=0, out=energy[n_steps + 1 + t])
+        X_next += B @ U[t]
         X, X_next = X_next, X
-    energy += PROFILE_FLOOR
-    np.log(energy, out=energy)
-    return energy.T.reshape(K, S, 2 * n_steps + 1), ok
+    profiles = layout.profiles(Y.transpose(2, 0, 1), U.transpose(2, 0, 1))
+    return profiles.reshape(K, S, -1), ok
 
 
 def scaled_theta(theta: Theta, a: np.ndarray, plant: Any, terminal: str) -> Theta:
@@ -277,7 +275,7 @@ def search_theta(
         sx, su = np.exp(0.5 * a[:, :nx]), np.exp(0.5 * a[:, nx:])
         Qs = sx[:, :, None] * Q0[None] * sx[:, None, :]
         Rs = su[:, :, None] * R0[None] * su[:, None, :]
-        prof, ok = clipped_lqr_profiles(plant, Qs, Rs, x0s, settings.n_steps)
+        prof, ok = clipped_lqr_profiles(plant, Qs, Rs, x0s, runs.layout)
         u = utility(model, prof.reshape(-1, prof.shape[2])).reshape(prof.shape[:2]).mean(axis=1)
         return np.where(ok, u, -np.inf)
 

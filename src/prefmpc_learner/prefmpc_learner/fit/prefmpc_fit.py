@@ -19,7 +19,8 @@ from prefmpc_learner.fit import convex_fit, diagonal_fit
 from prefmpc_learner.fit.candidate import Candidate
 from prefmpc_learner.fit.convex_fit import log_likelihood
 from prefmpc_learner.fit.diagonal_fit import diagonal_columns_of_width
-from prefmpc_learner.fit.label_model import fit_label_model
+from prefmpc_learner.fit.features import ProfileLayout
+from prefmpc_learner.fit.label_model import fit_label_model, views_of
 from prefmpc_mpc.stability import normalized, stabilizing_theta
 
 __all__ = ["FLOOR_MIN", "cv_folds", "fit_prefmpc", "scaled_rho"]
@@ -101,7 +102,7 @@ def fit_prefmpc(
     A: np.ndarray,
     B: np.ndarray,
     *,
-    n_steps: int,
+    layout: ProfileLayout,
     rng: np.random.Generator,
     posterior: bool = False,
     profiles: np.ndarray | None = None,
@@ -109,12 +110,12 @@ def fit_prefmpc(
 ) -> Candidate:
     """prefmpc's fit: the certified fit on every label at rho from ``config.rho_rule``.
 
-    With a ``config.label_model`` ("profile", "monotone") the labels ``y`` first train it on
-    ``profiles`` (the labelled pairs' profile differences, `label_model.profile`), and the
+    With a ``config.label_model`` ("profile", "monotone", "components") the labels ``y``
+    first train it on ``profiles`` (the labelled pairs' profile differences in ``layout``),
+    and the
     rows fitted below are the labelled pairs and ``unlabelled`` (phi of first runs, phi of
     second runs, profile differences), each with the model's probability as its label; n is
-    then their number. Without a label model both are ignored. ``n_steps``: the runs' steps
-    (the monotone model's output columns are the N + 1 states' of the profile).
+    then their number. Without a label model both are ignored.
 
     "scaled" (the default, `scaled_rho`) costs one fit; "cv" fits the whole grid. Measured on
     held-out states (README), the CV log-likelihood picks too large a rho at 20-40 labels: it
@@ -132,10 +133,10 @@ def fit_prefmpc(
     if config.label_model != "none":
         if profiles is None:
             raise ValueError("a label model needs the labelled pairs' profiles")
-        monotone = n_steps + 1 if config.label_model == "monotone" else 0
+        monotone = layout.monotone(layout.blocks) if config.label_model != "profile" else 0
         label_model = fit_label_model(profiles, y, config.label_lams,
-                                      cv_folds(y.shape[0], config.cv_folds),
-                                      monotone=monotone)  # fmt: skip
+                                      cv_folds(y.shape[0], config.cv_folds), monotone=monotone,
+                                      views=views_of(layout, config.label_model))  # fmt: skip
         if unlabelled is not None:
             fT, fS = np.vstack([fT, unlabelled[0]]), np.vstack([fS, unlabelled[1]])
             profiles = np.vstack([profiles, unlabelled[2]])

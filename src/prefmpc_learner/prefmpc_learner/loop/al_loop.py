@@ -41,7 +41,7 @@ import numpy as np
 from prefmpc_learner.blas import one_blas_thread
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.fit.candidate import Candidate
-from prefmpc_learner.fit.label_model import profile
+from prefmpc_learner.fit.features import ProfileLayout
 from prefmpc_learner.fit.policy_search import ExactRuns
 from prefmpc_learner.fit.surrogate import features
 from prefmpc_learner.loop.distances import distance_matrix, trajectory_matrix
@@ -128,10 +128,12 @@ class ALLoop:
         pair_states = dict.fromkeys(s for pair in (*problem.initial_pairs, *problem.pool_pairs)
                                     for _, s in pair)  # fmt: skip
         sizes = config.sizes
+        self.layout = ProfileLayout(sizes.n_steps, problem.C.shape[0], problem.nu)
+        """The blocks of the runs' profiles, what a label model sees (`fit.features`)."""
         self.search_runs = ExactRuns(
             problem.plant,
             np.stack([problem.states[s] for s in pair_states][: config.search.search_states]),
-            sizes.n_steps,
+            self.layout,
             sizes.horizon,
         )
         self.controllers: dict[str, Theta] = dict(problem.controllers)  # C^k
@@ -175,7 +177,7 @@ class ALLoop:
         self._trajs[key] = traj
         self._feats[key] = features(traj)
         if self.config.fit.label_model != "none":
-            self._profiles[key] = profile([traj], self.problem.C)[0]
+            self._profiles[key] = self.layout.of_trajectories([traj], self.problem.C)[0]
         self._wanted.discard(key)
         if not self._wanted:
             self._advance()

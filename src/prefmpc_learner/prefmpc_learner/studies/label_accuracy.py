@@ -25,13 +25,19 @@ from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.experiment.config import parse_seeds
 from prefmpc_learner.experiment.stats import ci95
 from prefmpc_learner.experiment.tables import fmt
-from prefmpc_learner.fit.label_model import fit_label_model
+from prefmpc_learner.fit.label_model import fit_label_model, views_of
 from prefmpc_learner.fit.prefmpc_fit import cv_folds, fit_prefmpc
 from prefmpc_learner.studies.oracle_pool import oracle_pool
 
 __all__ = ["MODELS", "held_out_scores"]
 
-MODELS = ("cost fit", "label model", "monotone label model")
+LABEL_MODELS = {
+    "label model": "profile",
+    "monotone label model": "monotone",
+    "components label model": "components",
+}
+"""The label models compared, by their ``label_model`` setting."""
+MODELS = ("cost fit", *LABEL_MODELS)
 ORDER_STREAM = 4409
 """Second word of the permutation's seed, [seed, ORDER_STREAM]: a stream no run uses."""
 
@@ -60,14 +66,16 @@ def held_out_scores(
     given[flipped] = 1.0 - given[flipped]
     cost_config = data.config.replace(label_model="none", policy="fit", bagging=False)
     cost = fit_prefmpc(cost_config.fit, data.f_first[labelled], data.f_second[labelled], given,
-                       data.problem.A, data.problem.B, n_steps=cost_config.sizes.n_steps,
+                       data.problem.A, data.problem.B, layout=data.layout,
                        rng=np.random.default_rng(0))  # fmt: skip
     z_cost = (data.f_second[held] - data.f_first[held]) @ cost.weights
     scores = {"cost fit": _scores(expit(z_cost), y[held])}
-    for name, monotone in (("label model", 0), ("monotone label model", config.sizes.n_steps + 1)):
+    layout = data.layout
+    for name, kind in LABEL_MODELS.items():
+        monotone = layout.monotone(layout.blocks) if kind != "profile" else 0
         model = fit_label_model(data.g[labelled], given, data.config.fit.label_lams,
                                 cv_folds(labelled.size, data.config.fit.cv_folds),
-                                monotone=monotone)  # fmt: skip
+                                monotone=monotone, views=views_of(layout, kind))  # fmt: skip
         scores[name] = _scores(expit(model.logit(data.g[held])), y[held])
     return scores
 

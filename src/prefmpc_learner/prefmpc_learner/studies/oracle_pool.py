@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from prefmpc_learner.config.al_config import ALConfig
-from prefmpc_learner.fit.label_model import profile
+from prefmpc_learner.fit.features import ProfileLayout
 from prefmpc_learner.fit.surrogate import features
 from prefmpc_learner.labellers.paper import PreferenceFunction
 from prefmpc_learner.loop.problem import Problem, TrajKey, split_generators
@@ -23,7 +23,8 @@ __all__ = ["OraclePool", "oracle_pool"]
 class OraclePool:
     """D^0 then the pool of one seed: ``y`` the oracle's labels, ``f_first`` / ``f_second``
     the cost fit's features of the first / second runs, ``g`` the label model's profile
-    differences; the seed's ``test_x0`` (as `experiment_seed.run_seed` draws them)."""
+    differences (in ``layout``); the seed's ``test_x0`` (as `experiment.seed.run_seed` draws
+    them)."""
 
     plant: Any
     config: ALConfig
@@ -33,6 +34,7 @@ class OraclePool:
     f_first: np.ndarray
     f_second: np.ndarray
     g: np.ndarray
+    layout: ProfileLayout
     test_x0: np.ndarray
 
 
@@ -56,6 +58,7 @@ def oracle_pool(
         batch = simulate_batch(plant, theta, x0s, al.sizes.n_steps, horizon=al.sizes.horizon)
         trajs.update(zip(keys, batch.trajectories, strict=True))
     oracle = PreferenceFunction(problem.C, al.sizes.eps)
+    layout = ProfileLayout(al.sizes.n_steps, problem.C.shape[0], problem.nu)
     first = [trajs[a] for a, _ in pairs]
     second = [trajs[b] for _, b in pairs]
     return OraclePool(
@@ -66,6 +69,7 @@ def oracle_pool(
         y=np.array([float(oracle(a, b)) for a, b in zip(first, second, strict=True)]),
         f_first=features(first),
         f_second=features(second),
-        g=profile(second, problem.C) - profile(first, problem.C),
+        g=layout.of_trajectories(second, problem.C) - layout.of_trajectories(first, problem.C),
+        layout=layout,
         test_x0=test_x0,
     )

@@ -77,7 +77,7 @@ def greedy_pool_bound(
         rest = np.setdiff1d(np.arange(len(pairs)), ids)
         unlabelled = (fT[rest], fS[rest], g[rest]) if rest.size else None
         return fit_prefmpc(al.fit, fT[ids], fS[ids], given, problem.A, problem.B,
-                           n_steps=al.sizes.n_steps, rng=np.random.default_rng([int(seed), step]),
+                           layout=data.layout, rng=np.random.default_rng([int(seed), step]),
                            posterior=posterior, profiles=g[ids],
                            unlabelled=unlabelled)  # fmt: skip
 

@@ -55,7 +55,7 @@ def search_ceiling(
     plant, al, problem = data.plant, data.config, data.problem
     n0 = len(problem.initial_pairs)
     start = fit_prefmpc(al.fit, data.f_first[:n0], data.f_second[:n0], data.y[:n0], problem.A,
-                        problem.B, n_steps=al.sizes.n_steps,
+                        problem.B, layout=data.layout,
                         rng=np.random.default_rng([int(seed), SELECT_STREAM, 1]),
                         profiles=data.g[:n0],
                         unlabelled=(data.f_first[n0:], data.f_second[n0:], data.g[n0:]),

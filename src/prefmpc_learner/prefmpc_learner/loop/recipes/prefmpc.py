@@ -34,7 +34,7 @@ class PrefmpcRecipe(Recipe):
                 unlabelled = (*loop.features(rest), loop.profile_differences(pairs))
             labelled = [loop.pairs[i] for i in sorted(loop.labels)]
             extra = {"profiles": loop.profile_differences(labelled), "unlabelled": unlabelled}
-        fit = fit_prefmpc(cfg.fit, fT, fS, y, problem.A, problem.B, n_steps=cfg.sizes.n_steps,
+        fit = fit_prefmpc(cfg.fit, fT, fS, y, problem.A, problem.B, layout=loop.layout,
                           rng=loop.posterior_rng, **extra)  # fmt: skip
         if cfg.search.policy == "search":
             incumbent = None if loop.current is None else loop.current.theta
