@@ -1,3 +1,8 @@
-"""Who answers a preference query when no person does: `paper` is the paper's rule Pi_kappa
-(settling time, then max |u|, eq:results:complex:prefFunc) with optional noisy teachers. The
-experiment, `run_direct` and the oracle node ask a labeller; the human node is the person."""
+"""Who answers a query: the labeller protocol, the paper's rule and a suite of test tastes.
+
+A labeller compares two closed-loop runs from the same initial state (`protocol.Labeller`);
+a taste defined by a per-run score is a `scored.ScoredTaste`, whose person models (Bradley-Terry
+answers, inconsistency on near-ties, flips) are options of every taste (`noise`). The built-ins
+are registered by name in `LABELLERS`; a user's own labeller plugs in by import path
+``package.module:factory`` (docs: labellers). Importing this package imports nothing.
+"""

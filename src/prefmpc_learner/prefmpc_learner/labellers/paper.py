@@ -1,14 +1,27 @@
-"""Preference function Pi_kappa of the paper (eq:results:complex:prefFunc) and noisy teachers."""
+"""The paper's preference function Pi_kappa (eq:results:complex:prefFunc): the default labeller.
+
+The run whose outputs settle first (kappa_eps: ||y||_2 <= eps from then on) wins; on equal
+settling times the smaller max_i ||u_i||_inf wins, and an exact tie goes to the first run.
+Score: kappa (steps; one JND is one step), tie-break: max |u|. Its noisy teachers are the
+person models of every scored taste (`noise`); with ``beta``, ``flip_prob`` and ``tie_band``
+its answers are those of the project's first oracle, draw for draw.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 
+from prefmpc_learner.labellers.noise import Noise
+from prefmpc_learner.labellers.options import read_options
+from prefmpc_learner.labellers.protocol import Band, LabellerContext
+from prefmpc_learner.labellers.scored import ScoredTaste
 from prefmpc_learner.metrics import EPS, max_abs_u, settling_time
 from prefmpc_learner.trajectory import Trajectory
 
-__all__ = ["PreferenceFunction", "prefer", "preference_from_scores"]
+__all__ = ["PreferenceFunction", "make", "prefer", "preference_from_scores"]
 
 
 def preference_from_scores(kappa_T, umax_T, kappa_S, umax_S):
@@ -33,20 +46,15 @@ def prefer(T: Trajectory, S: Trajectory, C: npt.ArrayLike, eps: float = EPS) -> 
     )
 
 
-class PreferenceFunction:
-    """Preference oracle Pi(T, S) -> {0, 1} for nodes and experiments (eq:prefFunc).
+class PreferenceFunction(ScoredTaste):
+    """Pi(T, S) of the paper (eq:prefFunc), exact by default, with optional noisy teachers:
+    ``tie_band`` (settling times this many steps apart count as equal: max |u| decides),
+    ``beta`` (Bradley-Terry rationality per step), ``near_tie`` and ``flip_prob`` (`noise`).
+    Every random draw uses ``rng`` (a numpy Generator), required when any noise is on."""
 
-    Default: the paper's deterministic Pi_kappa. Optional noisy teachers (all off by default),
-    applied in this order, with dk = kappa(S) - kappa(T) (> 0 means T settles faster):
-
-    1. ``tie_band``: if |dk| <= tie_band the settling times count as equal and the tie-break
-       Pi_u decides (deterministically);
-    2. ``beta`` (Bradley-Terry rationality): otherwise P(label = 1) = sigmoid(beta * dk)
-       instead of the hard decision (beta -> inf recovers Pi_kappa);
-    3. ``flip_prob``: the label is finally flipped with this probability.
-
-    Every random draw uses ``rng`` (a numpy Generator), required when any noise is on.
-    """
+    name = "paper"
+    summary = "the paper's rule: the first to settle (||y||_2 <= eps) wins, then the smaller max |u|"
+    exact_tie = "first"
 
     def __init__(
         self,
@@ -56,50 +64,42 @@ class PreferenceFunction:
         beta: float | None = None,
         flip_prob: float = 0.0,
         tie_band: float = 0.0,
+        near_tie: float = 0.0,
         rng: np.random.Generator | None = None,
     ) -> None:
+        noise = Noise(beta=beta, tie_band=tie_band, near_tie=near_tie, flip_prob=flip_prob)
+        super().__init__(noise, rng)
         self.C = np.asarray(C, dtype=float)
         self.eps = float(eps)
-        self.beta = beta
-        self.flip_prob = float(flip_prob)
-        self.tie_band = float(tie_band)
-        if not 0.0 <= self.flip_prob <= 1.0 or self.tie_band < 0.0:
-            raise ValueError("flip_prob must be in [0, 1] and tie_band >= 0")
-        if (beta is not None or self.flip_prob > 0.0) and rng is None:
-            raise ValueError("a noisy teacher needs an explicit numpy Generator rng")
-        self.rng = rng
 
-    @property
-    def noisy(self) -> bool:
-        """True if labels are random (Bradley-Terry or flips)."""
-        return self.beta is not None or self.flip_prob > 0.0
+    def keys(self, trajs: Sequence[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+        """(kappa, max |u|) of runs, by the metrics the experiment's scorer uses."""
+        kappa = np.atleast_1d(settling_time(list(trajs), self.C, self.eps))
+        return kappa.astype(float), np.atleast_1d(max_abs_u(list(trajs))).astype(float)
 
-    def scores(self, traj: Trajectory) -> tuple[int, float]:
-        """(kappa_eps, max||u||_inf) of one trajectory."""
-        return settling_time(traj, self.C, self.eps), max_abs_u(traj)
+    def score_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.asarray(settling_time(x @ self.C.T, None, self.eps), dtype=float)
 
-    def compare_scores(self, kappa_T, umax_T, kappa_S, umax_S):
-        """Label(s) from precomputed scores; vectorized over arrays of equal shape."""
-        kT = np.asarray(kappa_T, dtype=float)
-        kS = np.asarray(kappa_S, dtype=float)
-        dk = kS - kT
-        tie = np.abs(dk) <= self.tie_band
-        by_u = np.asarray(umax_T) <= np.asarray(umax_S)
-        if self.beta is None:
-            by_kappa = dk > 0
-        else:
-            assert self.rng is not None  # checked in __init__: noise needs an rng
-            p1 = 1.0 / (1.0 + np.exp(-self.beta * dk))
-            by_kappa = self.rng.random(dk.shape) < p1
-        p = np.where(tie, by_u, by_kappa)
-        if self.flip_prob > 0.0:
-            assert self.rng is not None  # checked in __init__: noise needs an rng
-            p = np.logical_xor(p, self.rng.random(dk.shape) < self.flip_prob)
-        p = p.astype(int)
-        return int(p) if p.ndim == 0 else p
+    def tie_break_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.abs(u).max(axis=(-2, -1))
 
-    def compare(self, T: Trajectory, S: Trajectory) -> int:
-        """Pi(T, S): 1 if T is preferred to S, else 0."""
-        return self.compare_scores(*self.scores(T), *self.scores(S))
+    def compare_scores(self, kappa_T, umax_T, kappa_S, umax_S) -> np.ndarray:
+        """Labels from precomputed (kappa, max |u|) of both runs, arrays of one shape."""
+        kT, kS = np.asarray(kappa_T, dtype=float), np.asarray(kappa_S, dtype=float)
+        uT, uS = np.broadcast_arrays(np.asarray(umax_T, float), np.asarray(umax_S, float))
+        return self.compare_keys(kT, np.broadcast_to(uT, kT.shape),
+                                 kS, np.broadcast_to(uS, kS.shape))  # fmt: skip
 
-    __call__ = compare
+    def options(self) -> dict[str, float]:
+        return {"eps": self.eps}
+
+    def band(self) -> Band:
+        return {"kind": "norm", "eps": self.eps, "caption": f"||y||_2 <= {self.eps:g}"}
+
+
+def make(context: LabellerContext) -> PreferenceFunction:
+    """The paper's rule on the context's plant and eps; options: the person model's."""
+    _, noise = read_options(context, PreferenceFunction.name, {})
+    return PreferenceFunction(context.plant.C, context.eps, beta=noise.beta,
+                              flip_prob=noise.flip_prob, tie_band=noise.tie_band,
+                              near_tie=noise.near_tie, rng=context.rng)  # fmt: skip
