@@ -1,7 +1,8 @@
 """A labeller of one's own: "quiet_outputs", the run whose chosen output moves least wins.
 
 Use it by import path wherever a labeller name is taken, with this folder on the Python path:
-``prefmpc experiment --oracle quiet_outputs:make`` or ``run_direct(..., oracle="quiet_outputs:make")``.
+``prefmpc experiment --oracle quiet_outputs:make``, or in Python
+``run_direct(..., oracle="quiet_outputs:make")``.
 The factory ``make(context)`` gets the plant, eps, the steps N, a numpy Generator and the
 options; it returns an object with ``compare(first, second)`` (1.0, 0.0 or 0.5) and
 ``describe()``. Deriving from `ScoredTaste` gives the batched score, the ceiling and every

@@ -68,8 +68,9 @@ def test_a_labeller_that_hangs_is_an_error_within_the_limit_and_is_not_asked_for
 
 def test_without_a_limit_the_call_runs_in_the_callers_thread():
     seen = []
-    guarded = GuardedLabeller(Answers(lambda: seen.append(threading.get_ident()) or 1.0),
-                              timeout=None)  # fmt: skip
+    guarded = GuardedLabeller(
+        Answers(lambda: seen.append(threading.get_ident()) or 1.0), timeout=None
+    )
     assert guarded.ask(RUN, RUN) == 1.0
     assert seen == [threading.get_ident()]
 

@@ -15,8 +15,18 @@ Q_TASTE, R_TASTE = 1.0, 10.0
 
 def scalar_plant() -> LinearPlant:
     """x+ = 1.2 x + u (unstable), |u| <= 100 (never active here), |x0| <= 1."""
-    return LinearPlant(A=[[1.2]], B=[[1.0]], C=[[1.0]], Ts=1.0, u_min=[-100.0], u_max=[100.0],
-                       x_min=[-np.inf], x_max=[np.inf], x0_min=[-1.0], x0_max=[1.0])  # fmt: skip
+    return LinearPlant(
+        A=[[1.2]],
+        B=[[1.0]],
+        C=[[1.0]],
+        Ts=1.0,
+        u_min=[-100.0],
+        u_max=[100.0],
+        x_min=[-np.inf],
+        x_max=[np.inf],
+        x0_min=[-1.0],
+        x0_max=[1.0],
+    )
 
 
 PLANT = scalar_plant()
@@ -50,11 +60,12 @@ def test_the_search_is_deterministic_under_its_seed():
     np.testing.assert_array_equal(b.history, c.history)
     assert not np.array_equal(c.history, d.history)
     assert a.history.size == b.history.size == 30
-    np.random.seed(0)  # nothing global is drawn or seeded by the search
-    before = np.random.random()
-    np.random.seed(0)
+    # nothing global is drawn or seeded by the search (what cma does with its defaults)
+    np.random.seed(0)  # noqa: NPY002
+    before = np.random.random()  # noqa: NPY002
+    np.random.seed(0)  # noqa: NPY002
     ceiling(taste(), PLANT, TRAIN, budget=12, seed=4, horizon=10, n_steps=20)
-    assert np.random.random() == before
+    assert np.random.random() == before  # noqa: NPY002
 
 
 def test_per_output_weights_make_q_from_c_and_a_floor():

@@ -43,7 +43,7 @@ def _run(rng: np.random.Generator, x0: np.ndarray) -> Trajectory:
     t = np.arange(N_STEPS + 1)[:, None]
     x = x0 * rate**t
     bump = rng.integers(0, N_STEPS + 1)
-    x[bump:, : 3] += rng.choice([0.0, 0.04, 0.08]) * (rate ** (t[bump:] - bump))
+    x[bump:, :3] += rng.choice([0.0, 0.04, 0.08]) * (rate ** (t[bump:] - bump))
     x[0] = x0
     u = rng.integers(-4, 5, size=(N_STEPS, 2)) * 0.5
     return Trajectory(x=x, u=u)
@@ -67,10 +67,18 @@ PERSONS = ("bradley_terry", "near_tie")
 def plant(nx: int, nu: int, ny: int) -> LinearPlant:
     rng = np.random.default_rng(nx * 100 + nu * 10 + ny)
     return LinearPlant(
-        A=0.9 * np.eye(nx), B=rng.normal(size=(nx, nu)), C=rng.normal(size=(ny, nx)), Ts=0.1,
-        u_min=-np.ones(nu), u_max=np.ones(nu), x_min=np.full(nx, -np.inf),
-        x_max=np.full(nx, np.inf), x0_min=-np.ones(nx), x0_max=np.ones(nx), name="p",
-    )  # fmt: skip
+        A=0.9 * np.eye(nx),
+        B=rng.normal(size=(nx, nu)),
+        C=rng.normal(size=(ny, nx)),
+        Ts=0.1,
+        u_min=-np.ones(nu),
+        u_max=np.ones(nu),
+        x_min=np.full(nx, -np.inf),
+        x_max=np.full(nx, np.inf),
+        x0_min=-np.ones(nx),
+        x0_max=np.ones(nx),
+        name="p",
+    )
 
 
 def random_runs(p, n: int, n_steps: int, seed: int) -> list[Trajectory]:
@@ -110,8 +118,14 @@ def test_the_held_out_tastes_are_marked_in_the_registry_and_their_description():
             continue
         held_out = make_labeller(entry.name, context).describe()["held_out"]
         assert held_out == entry.summary.startswith("[held out]"), entry.name
-    assert sum(make_labeller(n, context).describe()["held_out"] for n in LABELLERS.names()
-               if n not in PERSONS) >= 3  # fmt: skip
+    assert (
+        sum(
+            make_labeller(n, context).describe()["held_out"]
+            for n in LABELLERS.names()
+            if n not in PERSONS
+        )
+        >= 3
+    )
 
 
 @pytest.mark.parametrize("setting", SETTINGS)
@@ -119,9 +133,7 @@ def test_the_paper_rule_answers_as_the_first_oracle_draw_for_draw(setting):
     options = dict(SETTINGS[setting])
     seed = options.pop("seed", 0)
     first, second = pairs()
-    context = LabellerContext(
-        oscillating_masses(), EPS, 12, np.random.default_rng(seed), options
-    )
+    context = LabellerContext(oscillating_masses(), EPS, 12, np.random.default_rng(seed), options)
     labeller = make_labeller("paper", context)
     labels = "".join(str(int(labeller.compare(a, b))) for a, b in zip(first, second, strict=True))
     assert labels == GOLDEN[setting]
@@ -141,8 +153,9 @@ def test_bradley_terry_temperature_is_in_the_tastes_jnds():
     sigmoid(1/T) of the time, whether the JND is a step or 10% of a cost."""
     p = oscillating_masses()
     for name, options in (("paper", {}), ("state_heavy", {})):
-        context = LabellerContext(p, EPS, 12, np.random.default_rng(3),
-                                  {"taste": name, "temperature": 2.0, **options})  # fmt: skip
+        context = LabellerContext(
+            p, EPS, 12, np.random.default_rng(3), {"taste": name, "temperature": 2.0, **options}
+        )
         labeller = make_labeller("bradley_terry", context)
         assert isinstance(labeller, ScoredTaste)
         s = np.full(20000, 10.0)
@@ -152,8 +165,13 @@ def test_bradley_terry_temperature_is_in_the_tastes_jnds():
 
 
 def test_a_person_inconsistent_on_near_ties_flips_a_coin_there_only():
-    context = LabellerContext(oscillating_masses(), EPS, 12, np.random.default_rng(5),
-                              {"taste": "weighted_settling", "band": 1.0})  # fmt: skip
+    context = LabellerContext(
+        oscillating_masses(),
+        EPS,
+        12,
+        np.random.default_rng(5),
+        {"taste": "weighted_settling", "band": 1.0},
+    )
     labeller = make_labeller("near_tie", context)
     assert isinstance(labeller, ScoredTaste)
     s = np.full(20000, 10.0)
@@ -162,8 +180,12 @@ def test_a_person_inconsistent_on_near_ties_flips_a_coin_there_only():
     assert near.mean() == pytest.approx(0.5, abs=0.02)
     assert far.min() == 1.0
     with pytest.raises(ValueError, match="person model, not a taste"):
-        make_labeller("near_tie", LabellerContext(oscillating_masses(), EPS, 12,
-                      np.random.default_rng(0), {"taste": "bradley_terry"}))  # fmt: skip
+        make_labeller(
+            "near_tie",
+            LabellerContext(
+                oscillating_masses(), EPS, 12, np.random.default_rng(0), {"taste": "bradley_terry"}
+            ),
+        )
 
 
 def test_the_person_model_draws_one_array_per_step_in_a_fixed_order():
@@ -196,8 +218,9 @@ def examples_on_path(monkeypatch):
 
 @pytest.mark.usefixtures("examples_on_path")
 def test_a_user_labeller_plugs_in_by_import_path():
-    context = LabellerContext(oscillating_masses(), EPS, 12, np.random.default_rng(0),
-                              {"output": "y2"})  # fmt: skip
+    context = LabellerContext(
+        oscillating_masses(), EPS, 12, np.random.default_rng(0), {"output": "y2"}
+    )
     labeller = make_labeller("quiet_outputs:make", context)
     runs = random_runs(oscillating_masses(), 2, 12, seed=4)
     assert labeller.compare(runs[0], runs[1]) in (0.0, 1.0, 0.5)

@@ -60,8 +60,12 @@ def test_output_settling_reads_only_its_output():
     assert first.compare(a, b) == 1.0
     assert second.compare(a, b) == 0.0
     assert taste("output_settling", output=1).score(a) == 6.0
-    assert first.describe()["band"] == {"kind": "per_output", "eps": EPS, "outputs": [0],
-                                        "caption": "|y1| <= 0.05"}  # fmt: skip
+    assert first.describe()["band"] == {
+        "kind": "per_output",
+        "eps": EPS,
+        "outputs": [0],
+        "caption": "|y1| <= 0.05",
+    }
 
 
 def test_output_settling_ties_break_by_max_u_then_tie():
@@ -74,7 +78,7 @@ def test_output_settling_ties_break_by_max_u_then_tie():
 
 @pytest.mark.parametrize("output", [2, -1, "y3", 0.5, True])
 def test_output_settling_refuses_an_output_the_plant_has_not(output):
-    with pytest.raises(ValueError, match="output_settling.*neither an index"):
+    with pytest.raises(ValueError, match=r"output_settling.*neither an index"):
         taste("output_settling", output=output)
 
 

@@ -31,8 +31,10 @@ def make_labeller(spec: str | Labeller, context: LabellerContext) -> Labeller:
         raise ValueError(str(exc)) from None
     if is_labeller(target):
         if context.options:
-            raise ValueError(f"labeller {spec!r} is an object, it takes no options "
-                             f"(got {sorted(context.options)})")  # fmt: skip
+            raise ValueError(
+                f"labeller {spec!r} is an object, it takes no options "
+                f"(got {sorted(context.options)})"
+            )
         return target
     if not callable(target):
         raise ValueError(f"labeller {spec!r}: {target!r} is neither a factory nor a labeller")
@@ -41,6 +43,8 @@ def make_labeller(spec: str | Labeller, context: LabellerContext) -> Labeller:
     except Exception as exc:  # the user's factory, whatever it raised
         raise ValueError(f"labeller {spec!r}: {exc}") from exc
     if not is_labeller(labeller):
-        raise ValueError(f"labeller {spec!r}: its factory returned {labeller!r}, which has no "
-                         "compare(first, second) and describe()")  # fmt: skip
+        raise ValueError(
+            f"labeller {spec!r}: its factory returned {labeller!r}, which has no "
+            "compare(first, second) and describe()"
+        )
     return labeller

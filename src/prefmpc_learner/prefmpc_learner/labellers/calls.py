@@ -89,8 +89,12 @@ class GuardedLabeller:
             raise LabellerError(self.name, query, problem) from exc
         label = as_label(value)
         if label is None:
-            raise LabellerError(self.name, query, f"returned {value!r}, not a label: 1.0 (first "
-                                "preferred), 0.0 (second) or 0.5 (a tie)")  # fmt: skip
+            raise LabellerError(
+                self.name,
+                query,
+                f"returned {value!r}, not a label: 1.0 (first "
+                "preferred), 0.0 (second) or 0.5 (a tie)",
+            )
         return label
 
     def _call(self, call: Callable[[], Any]) -> Any:
@@ -113,4 +117,3 @@ class GuardedLabeller:
         if "error" in outcome:
             raise outcome["error"]
         return outcome["value"]
-

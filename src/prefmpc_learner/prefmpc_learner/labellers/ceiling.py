@@ -18,6 +18,7 @@ is a ceiling in practice, not in theory: CMA-ES is a local search with a global 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,8 +46,9 @@ def n_params(plant: Any, parameterization: str) -> int:
         return int(plant.nx) + int(plant.nu)
     if parameterization == "per_output":
         return int(np.shape(plant.C)[0]) + int(plant.nu)
-    raise ValueError(f"parameterization must be one of {PARAMETERIZATIONS}, got "
-                     f"{parameterization!r}")  # fmt: skip
+    raise ValueError(
+        f"parameterization must be one of {PARAMETERIZATIONS}, got {parameterization!r}"
+    )
 
 
 def theta_of(params: np.ndarray, plant: Any, parameterization: str = "diagonal") -> Theta:
@@ -179,3 +181,140 @@ def ceiling(
         parameterization=parameterization,
         seconds=time.perf_counter() - t0,
     )
+
+
+TRAIN_STREAM = 8111
+"""Second word of the training states' seed, [seed, TRAIN_STREAM]: a stream no run uses."""
+
+
+def measure_seed(
+    seed: int,
+    tastes: Sequence[str],
+    parameterizations: Sequence[str],
+    *,
+    budget: int,
+    population: int | None,
+    n_train: int,
+    n_test: int,
+    plant_name: str = "oscillating_masses",
+) -> dict[str, Any]:
+    """Every taste's ceilings on one seed against its ten C^0 controllers, all scored on the
+    experiment's test states of that seed (`experiment_seed.run_seed` draws the same)."""
+    from prefmpc_learner.labellers.build import make_labeller
+    from prefmpc_learner.labellers.protocol import LabellerContext
+    from prefmpc_learner.problem import ALConfig, split_generators
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(plant_name)
+    config = ALConfig(seed=int(seed))
+    rng = np.random.default_rng(int(seed))
+    problem, _ = split_generators(config, plant, rng)
+    (g_test,) = rng.spawn(1)
+    test_x0 = np.asarray(plant.sample_x0(g_test, n_test), dtype=float)
+    train_x0 = np.asarray(plant.sample_x0(np.random.default_rng([int(seed), TRAIN_STREAM]),
+                                          n_train), dtype=float)  # fmt: skip
+    c0 = [simulate_batch(plant, th, test_x0, config.n_steps, horizon=config.horizon).rollout
+          for th in problem.controllers.values()]  # fmt: skip
+    out: dict[str, Any] = {}
+    for name in tastes:
+        context = LabellerContext(plant, config.eps, config.n_steps, np.random.default_rng(0))
+        taste = make_labeller(name, context)
+        if not isinstance(taste, ScoredTaste):
+            raise ValueError(f"labeller {name!r} has no score: no ceiling")
+        c0_scores = np.array([taste.score_arrays(r.x, r.u).mean() for r in c0])
+        row: dict[str, Any] = {"held_out": taste.held_out,
+                               "c0_best": float(c0_scores.min()),
+                               "c0_median": float(np.median(c0_scores))}  # fmt: skip
+        for kind in parameterizations:
+            found = ceiling(taste, plant, train_x0, parameterization=kind, budget=budget,
+                            population=population, seed=int(seed), horizon=config.horizon,
+                            n_steps=config.n_steps)  # fmt: skip
+            row[kind] = {
+                "test": mean_score(
+                    taste, plant, found.theta, test_x0, config.horizon, config.n_steps
+                ),  # fmt: skip
+                "train": found.train_score,
+                "evaluations": found.evaluations,
+                "train_best_after": {
+                    str(k): float(found.best_so_far()[k - 1])
+                    for k in (50, 100, 200, 400)
+                    if k <= found.evaluations
+                },
+                "seconds": found.seconds,
+                "params": found.params.tolist(),
+            }
+        out[name] = row
+    return out
+
+
+def table_markdown(doc: dict[str, Any]) -> str:
+    """The ceiling table: per taste and seed, the ceilings' test scores beside the C^0's."""
+    kinds = doc["parameterizations"]
+    headers = ["taste", "seed", "best C^0", "median C^0"]
+    for kind in kinds:
+        headers += [f"{kind} ceiling", f"{kind} evals", f"{kind} s"]
+    rows = []
+    for seed, tastes in doc["seeds"].items():
+        for name, row in tastes.items():
+            cells = [name + (" (held out)" if row["held_out"] else ""), seed,
+                     f"{row['c0_best']:.4g}", f"{row['c0_median']:.4g}"]  # fmt: skip
+            for kind in kinds:
+                r = row[kind]
+                cells += [f"{r['test']:.4g}", str(r["evaluations"]), f"{r['seconds']:.0f}"]
+            rows.append(cells)
+    from tabulate import tabulate
+
+    return tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m prefmpc_learner.labellers.ceiling``: the ceiling table (``--help``)."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from prefmpc_learner.experiment_config import parse_seeds
+    from prefmpc_learner.labellers.builtins import LABELLERS
+    from prefmpc_learner.labellers.persons import PERSONS
+
+    tastes = [n for n in LABELLERS.names() if n not in PERSONS]
+    parser = argparse.ArgumentParser(prog="python -m prefmpc_learner.labellers.ceiling",
+                                     description=__doc__.splitlines()[0])  # fmt: skip
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-1"))
+    parser.add_argument("--tastes", default=",".join(tastes), help="comma list of tastes")
+    parser.add_argument("--parameterizations", default=",".join(PARAMETERIZATIONS))
+    parser.add_argument("--budget", type=int, default=300, help="evaluations per search")
+    parser.add_argument("--population", type=int, default=None)
+    parser.add_argument("--train-states", type=int, default=64)
+    parser.add_argument("--test-states", type=int, default=200)
+    parser.add_argument("--out", type=Path, required=True, help="folder for ceiling.json/.md")
+    args = parser.parse_args(argv)
+    kinds = [k for k in args.parameterizations.split(",") if k]
+    doc: dict[str, Any] = {
+        "command": "python -m prefmpc_learner.labellers.ceiling " + " ".join(argv or []),
+        "parameterizations": kinds,
+        "budget": args.budget,
+        "seeds": {},
+    }
+    for seed in args.seeds:
+        doc["seeds"][str(seed)] = measure_seed(
+            seed,
+            args.tastes.split(","),
+            kinds,
+            budget=args.budget,
+            population=args.population,
+            n_train=args.train_states,
+            n_test=args.test_states,
+        )
+        print(f"seed {seed} done", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "ceiling.json").write_text(json.dumps(doc, indent=1))
+    (args.out / "ceiling.md").write_text(table_markdown(doc))
+    print(table_markdown(doc))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main(sys.argv[1:]))

@@ -31,10 +31,22 @@ class Deadline(ScoredTaste):
     summary = "settle by a deadline (default N/3 steps) first, then the least input energy"
     held_out = True
 
-    def __init__(self, C: np.ndarray, eps: float, deadline: int, units: Units,
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        eps: float,
+        deadline: int,
+        units: Units,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
-        self.C, self.eps, self.deadline, self.units = np.asarray(C, float), float(eps), deadline, units
+        self.C, self.eps, self.deadline, self.units = (
+            np.asarray(C, float),
+            float(eps),
+            deadline,
+            units,
+        )
 
     def energy(self, u: np.ndarray) -> np.ndarray:
         return ((u / self.units.u) ** 2).sum(axis=(1, 2))
@@ -60,17 +72,25 @@ class Deadline(ScoredTaste):
         return {"deadline": self.deadline, "eps": self.eps}
 
     def band(self) -> Band:
-        return {"kind": "norm", "eps": self.eps,
-                "caption": f"||y||_2 <= {self.eps:g} by step {self.deadline}"}  # fmt: skip
+        return {
+            "kind": "norm",
+            "eps": self.eps,
+            "caption": f"||y||_2 <= {self.eps:g} by step {self.deadline}",
+        }
 
 
 def make(context: LabellerContext) -> Deadline:
     own, noise = read_options(context, Deadline.name, {"deadline": context.n_steps // 3})
     deadline = own["deadline"]
-    if isinstance(deadline, bool) or not isinstance(deadline, int | np.integer) or not (
-        0 <= deadline < context.n_steps
+    if (
+        isinstance(deadline, bool)
+        or not isinstance(deadline, int | np.integer)
+        or not (0 <= deadline < context.n_steps)
     ):
-        raise ValueError(f"labeller {Deadline.name!r}: deadline must be a step in "
-                         f"0..{context.n_steps - 1}, got {deadline!r}")  # fmt: skip
-    return Deadline(context.plant.C, context.eps, int(deadline), Units.of(context.plant), noise,
-                    context.rng)  # fmt: skip
+        raise ValueError(
+            f"labeller {Deadline.name!r}: deadline must be a step in "
+            f"0..{context.n_steps - 1}, got {deadline!r}"
+        )
+    return Deadline(
+        context.plant.C, context.eps, int(deadline), Units.of(context.plant), noise, context.rng
+    )

@@ -31,8 +31,15 @@ class InputPeak(ScoredTaste):
     summary = "a run whose inputs pass half their range always loses; then the first to settle"
     held_out = True
 
-    def __init__(self, C: np.ndarray, eps: float, limit: np.ndarray, n_steps: int,
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        eps: float,
+        limit: np.ndarray,
+        n_steps: int,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.C, self.eps, self.n_steps = np.asarray(C, float), float(eps), int(n_steps)
         self.limit = np.asarray(limit, dtype=float)
@@ -65,7 +72,9 @@ def make(context: LabellerContext) -> InputPeak:
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"labeller {InputPeak.name!r}: fraction must be in (0, 1], got {fraction}")
     plant = context.plant
-    reach = np.maximum(np.abs(np.asarray(plant.u_min, float)), np.abs(np.asarray(plant.u_max, float)))
+    reach = np.maximum(
+        np.abs(np.asarray(plant.u_min, float)), np.abs(np.asarray(plant.u_max, float))
+    )
     if not np.all(np.isfinite(reach) & (reach > 0.0)):
         raise ValueError(f"labeller {InputPeak.name!r}: needs finite, nonzero input bounds")
     return InputPeak(plant.C, context.eps, fraction * reach, context.n_steps, noise, context.rng)

@@ -27,8 +27,13 @@ class Itae(ScoredTaste):
     scale = RELATIVE
     held_out = True
 
-    def __init__(self, C: np.ndarray, units: Units, noise: Noise | None = None,
-                 rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        units: Units,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.C, self.units = np.asarray(C, float), units
 

@@ -76,8 +76,12 @@ class Noise:
         return self.beta is not None or self.near_tie > 0.0 or self.flip_prob > 0.0
 
     def as_dict(self) -> dict[str, Any]:
-        return {"beta": self.beta, "tie_band": self.tie_band, "near_tie": self.near_tie,
-                "flip_prob": self.flip_prob}  # fmt: skip
+        return {
+            "beta": self.beta,
+            "tie_band": self.tie_band,
+            "near_tie": self.near_tie,
+            "flip_prob": self.flip_prob,
+        }
 
     def decide(
         self, d: np.ndarray, tie_label: np.ndarray, rng: np.random.Generator | None

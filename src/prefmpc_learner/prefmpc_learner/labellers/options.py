@@ -57,8 +57,10 @@ def output_index(plant: Any, output: int | str, taste: str) -> int:
     except (TypeError, ValueError):
         j = -1
     if isinstance(output, bool) or not 0 <= j < len(names) or str(output) != str(j):
-        raise ValueError(f"labeller {taste!r}: output {output!r} is neither an index in "
-                         f"0..{len(names) - 1} nor one of {list(names)}")  # fmt: skip
+        raise ValueError(
+            f"labeller {taste!r}: output {output!r} is neither an index in "
+            f"0..{len(names) - 1} nor one of {list(names)}"
+        )
     return j
 
 
@@ -77,8 +79,9 @@ class Units:
 
     @classmethod
     def of(cls, plant: Any) -> Units:
-        half_x0 = np.maximum(np.abs(np.asarray(plant.x0_min, float)),
-                             np.abs(np.asarray(plant.x0_max, float)))  # fmt: skip
+        half_x0 = np.maximum(
+            np.abs(np.asarray(plant.x0_min, float)), np.abs(np.asarray(plant.x0_max, float))
+        )
         half_u = 0.5 * (np.asarray(plant.u_max, float) - np.asarray(plant.u_min, float))
         y = np.abs(np.asarray(plant.C, float)) @ half_x0
         return cls(x=_positive(half_x0), u=_positive(half_u), y=_positive(y))

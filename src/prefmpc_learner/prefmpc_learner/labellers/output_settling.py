@@ -28,8 +28,15 @@ class OutputSettling(ScoredTaste):
     name = "output_settling"
     summary = "the first run whose chosen output (option output, default the first) settles wins"
 
-    def __init__(self, C: np.ndarray, eps: float, output: int, output_name: str = "",
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        eps: float,
+        output: int,
+        output_name: str = "",
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.C, self.eps, self.output = np.asarray(C, float), float(eps), int(output)
         self.output_name = output_name or f"y{self.output + 1}"
@@ -45,8 +52,12 @@ class OutputSettling(ScoredTaste):
         return {"output": self.output, "output_name": self.output_name, "eps": self.eps}
 
     def band(self) -> Band:
-        return {"kind": "per_output", "eps": self.eps, "outputs": [self.output],
-                "caption": f"|{self.output_name}| <= {self.eps:g}"}  # fmt: skip
+        return {
+            "kind": "per_output",
+            "eps": self.eps,
+            "outputs": [self.output],
+            "caption": f"|{self.output_name}| <= {self.eps:g}",
+        }
 
 
 def make(context: LabellerContext) -> OutputSettling:

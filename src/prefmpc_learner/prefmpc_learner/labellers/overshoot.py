@@ -31,8 +31,16 @@ class NoOvershoot(ScoredTaste):
     name = "no_overshoot"
     summary = "a run whose outputs overshoot the target always loses; then the first to settle"
 
-    def __init__(self, C: np.ndarray, eps: float, bound: float, n_steps: int, units: Units,
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        eps: float,
+        bound: float,
+        n_steps: int,
+        units: Units,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.C, self.eps, self.bound = np.asarray(C, float), float(eps), float(bound)
         self.n_steps, self.units = int(n_steps), units
@@ -61,5 +69,12 @@ class NoOvershoot(ScoredTaste):
 
 def make(context: LabellerContext) -> NoOvershoot:
     own, noise = read_options(context, NoOvershoot.name, {"bound": context.eps})
-    return NoOvershoot(context.plant.C, context.eps, float(own["bound"]), context.n_steps,
-                       Units.of(context.plant), noise, context.rng)  # fmt: skip
+    return NoOvershoot(
+        context.plant.C,
+        context.eps,
+        float(own["bound"]),
+        context.n_steps,
+        Units.of(context.plant),
+        noise,
+        context.rng,
+    )

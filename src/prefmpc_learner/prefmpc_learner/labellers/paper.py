@@ -53,7 +53,9 @@ class PreferenceFunction(ScoredTaste):
     Every random draw uses ``rng`` (a numpy Generator), required when any noise is on."""
 
     name = "paper"
-    summary = "the paper's rule: the first to settle (||y||_2 <= eps) wins, then the smaller max |u|"
+    summary = (
+        "the paper's rule: the first to settle (||y||_2 <= eps) wins, then the smaller max |u|"
+    )
     exact_tie = "first"
 
     def __init__(
@@ -87,8 +89,9 @@ class PreferenceFunction(ScoredTaste):
         """Labels from precomputed (kappa, max |u|) of both runs, arrays of one shape."""
         kT, kS = np.asarray(kappa_T, dtype=float), np.asarray(kappa_S, dtype=float)
         uT, uS = np.broadcast_arrays(np.asarray(umax_T, float), np.asarray(umax_S, float))
-        return self.compare_keys(kT, np.broadcast_to(uT, kT.shape),
-                                 kS, np.broadcast_to(uS, kS.shape))  # fmt: skip
+        return self.compare_keys(
+            kT, np.broadcast_to(uT, kT.shape), kS, np.broadcast_to(uS, kS.shape)
+        )
 
     def options(self) -> dict[str, float]:
         return {"eps": self.eps}
@@ -100,6 +103,12 @@ class PreferenceFunction(ScoredTaste):
 def make(context: LabellerContext) -> PreferenceFunction:
     """The paper's rule on the context's plant and eps; options: the person model's."""
     _, noise = read_options(context, PreferenceFunction.name, {})
-    return PreferenceFunction(context.plant.C, context.eps, beta=noise.beta,
-                              flip_prob=noise.flip_prob, tie_band=noise.tie_band,
-                              near_tie=noise.near_tie, rng=context.rng)  # fmt: skip
+    return PreferenceFunction(
+        context.plant.C,
+        context.eps,
+        beta=noise.beta,
+        flip_prob=noise.flip_prob,
+        tie_band=noise.tie_band,
+        near_tie=noise.near_tie,
+        rng=context.rng,
+    )

@@ -31,8 +31,10 @@ def _person(context: LabellerContext, name: str, option: str, key: str) -> Score
     options[key] = options.pop(option, 1.0)
     labeller = make_labeller(taste, replace(context, options=options))
     if not isinstance(labeller, ScoredTaste):
-        raise ValueError(f"labeller {name!r}: taste {taste!r} is not a scored taste (ScoredTaste): "
-                         "a person model needs its scores")  # fmt: skip
+        raise ValueError(
+            f"labeller {name!r}: taste {taste!r} is not a scored taste (ScoredTaste): "
+            "a person model needs its scores"
+        )
     return labeller
 
 

@@ -26,8 +26,15 @@ from prefmpc_learner.labellers.options import Units, read_options
 from prefmpc_learner.labellers.protocol import LabellerContext
 from prefmpc_learner.labellers.scored import RELATIVE, ScoredTaste
 
-__all__ = ["InputHeavy", "QuadraticCost", "RelativeMotion", "StateHeavy", "make_input_heavy",
-           "make_relative_motion", "make_state_heavy"]  # fmt: skip
+__all__ = [
+    "InputHeavy",
+    "QuadraticCost",
+    "RelativeMotion",
+    "StateHeavy",
+    "make_input_heavy",
+    "make_relative_motion",
+    "make_state_heavy",
+]
 
 
 class QuadraticCost(ScoredTaste):
@@ -37,8 +44,14 @@ class QuadraticCost(ScoredTaste):
     scale = RELATIVE
     base_weights: ClassVar[tuple[float, float]] = (1.0, 1.0)
 
-    def __init__(self, Q: np.ndarray, R: np.ndarray, units: Units,
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        Q: np.ndarray,
+        R: np.ndarray,
+        units: Units,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.Q, self.R, self.units = np.asarray(Q, float), np.asarray(R, float), units
 

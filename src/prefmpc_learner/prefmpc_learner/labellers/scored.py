@@ -60,9 +60,7 @@ def stack(trajs: Sequence[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([t.x for t in trajs]), np.stack([t.u for t in trajs])
 
 
-def by_class(
-    class_first: np.ndarray, class_second: np.ndarray, within: np.ndarray
-) -> np.ndarray:
+def by_class(class_first: np.ndarray, class_second: np.ndarray, within: np.ndarray) -> np.ndarray:
     """The difference of a lexicographic taste: ``within`` (JNDs) between runs of one class,
     +inf where the first run's class is the better (lower) one, -inf where it is the worse: a
     class that always wins, whatever the person model (only a flip can reverse it)."""

@@ -28,8 +28,14 @@ class SmoothInput(ScoredTaste):
     summary = "the smaller sum of squared input steps (plus the outputs' energy) wins"
     scale = RELATIVE
 
-    def __init__(self, C: np.ndarray, output_weight: float, units: Units,
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        output_weight: float,
+        units: Units,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.C, self.output_weight, self.units = np.asarray(C, float), float(output_weight), units
         if not (np.isfinite(self.output_weight) and self.output_weight >= 0.0):
@@ -47,5 +53,6 @@ class SmoothInput(ScoredTaste):
 
 def make(context: LabellerContext) -> SmoothInput:
     own, noise = read_options(context, SmoothInput.name, {"output_weight": 1.0})
-    return SmoothInput(context.plant.C, float(own["output_weight"]), Units.of(context.plant),
-                       noise, context.rng)  # fmt: skip
+    return SmoothInput(
+        context.plant.C, float(own["output_weight"]), Units.of(context.plant), noise, context.rng
+    )

@@ -28,14 +28,22 @@ class WeightedSettling(ScoredTaste):
     name = "weighted_settling"
     summary = "the smallest weighted mean of the outputs' own settling times wins (option weights)"
 
-    def __init__(self, C: np.ndarray, eps: float, weights: np.ndarray,
-                 noise: Noise | None = None, rng: np.random.Generator | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        C: np.ndarray,
+        eps: float,
+        weights: np.ndarray,
+        noise: Noise | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         super().__init__(noise, rng)
         self.C, self.eps = np.asarray(C, float), float(eps)
         w = np.asarray(weights, dtype=float)
         if w.shape != (self.C.shape[0],) or np.any(~np.isfinite(w)) or np.any(w < 0) or not w.sum():
-            raise ValueError(f"labeller {self.name!r}: weights must be {self.C.shape[0]} numbers "
-                             f">= 0, not all 0, got {weights!r}")  # fmt: skip
+            raise ValueError(
+                f"labeller {self.name!r}: weights must be {self.C.shape[0]} numbers "
+                f">= 0, not all 0, got {weights!r}"
+            )
         self.weights = w / w.sum()
 
     def score_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -49,8 +57,12 @@ class WeightedSettling(ScoredTaste):
 
     def band(self) -> Band:
         outputs_read = np.flatnonzero(self.weights).tolist()
-        return {"kind": "per_output", "eps": self.eps, "outputs": outputs_read,
-                "caption": f"each output within +-{self.eps:g}"}  # fmt: skip
+        return {
+            "kind": "per_output",
+            "eps": self.eps,
+            "outputs": outputs_read,
+            "caption": f"each output within +-{self.eps:g}",
+        }
 
 
 def make(context: LabellerContext) -> WeightedSettling:
