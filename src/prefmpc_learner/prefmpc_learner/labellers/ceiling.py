@@ -211,10 +211,13 @@ def measure_seed(
     problem, _ = split_generators(config, plant, rng)
     (g_test,) = rng.spawn(1)
     test_x0 = np.asarray(plant.sample_x0(g_test, n_test), dtype=float)
-    train_x0 = np.asarray(plant.sample_x0(np.random.default_rng([int(seed), TRAIN_STREAM]),
-                                          n_train), dtype=float)  # fmt: skip
-    c0 = [simulate_batch(plant, th, test_x0, config.n_steps, horizon=config.horizon).rollout
-          for th in problem.controllers.values()]  # fmt: skip
+    train_x0 = np.asarray(
+        plant.sample_x0(np.random.default_rng([int(seed), TRAIN_STREAM]), n_train), dtype=float
+    )
+    c0 = [
+        simulate_batch(plant, th, test_x0, config.n_steps, horizon=config.horizon).rollout
+        for th in problem.controllers.values()
+    ]
     out: dict[str, Any] = {}
     for name in tastes:
         context = LabellerContext(plant, config.eps, config.n_steps, np.random.default_rng(0))
@@ -222,17 +225,27 @@ def measure_seed(
         if not isinstance(taste, ScoredTaste):
             raise ValueError(f"labeller {name!r} has no score: no ceiling")
         c0_scores = np.array([taste.score_arrays(r.x, r.u).mean() for r in c0])
-        row: dict[str, Any] = {"held_out": taste.held_out,
-                               "c0_best": float(c0_scores.min()),
-                               "c0_median": float(np.median(c0_scores))}  # fmt: skip
+        row: dict[str, Any] = {
+            "held_out": taste.held_out,
+            "c0_best": float(c0_scores.min()),
+            "c0_median": float(np.median(c0_scores)),
+        }
         for kind in parameterizations:
-            found = ceiling(taste, plant, train_x0, parameterization=kind, budget=budget,
-                            population=population, seed=int(seed), horizon=config.horizon,
-                            n_steps=config.n_steps)  # fmt: skip
+            found = ceiling(
+                taste,
+                plant,
+                train_x0,
+                parameterization=kind,
+                budget=budget,
+                population=population,
+                seed=int(seed),
+                horizon=config.horizon,
+                n_steps=config.n_steps,
+            )
             row[kind] = {
                 "test": mean_score(
                     taste, plant, found.theta, test_x0, config.horizon, config.n_steps
-                ),  # fmt: skip
+                ),
                 "train": found.train_score,
                 "evaluations": found.evaluations,
                 "train_best_after": {
@@ -256,8 +269,12 @@ def table_markdown(doc: dict[str, Any]) -> str:
     rows = []
     for seed, tastes in doc["seeds"].items():
         for name, row in tastes.items():
-            cells = [name + (" (held out)" if row["held_out"] else ""), seed,
-                     f"{row['c0_best']:.4g}", f"{row['c0_median']:.4g}"]  # fmt: skip
+            cells = [
+                name + (" (held out)" if row["held_out"] else ""),
+                seed,
+                f"{row['c0_best']:.4g}",
+                f"{row['c0_median']:.4g}",
+            ]
             for kind in kinds:
                 r = row[kind]
                 cells += [f"{r['test']:.4g}", str(r["evaluations"]), f"{r['seconds']:.0f}"]
@@ -278,8 +295,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from prefmpc_learner.labellers.persons import PERSONS
 
     tastes = [n for n in LABELLERS.names() if n not in PERSONS]
-    parser = argparse.ArgumentParser(prog="python -m prefmpc_learner.labellers.ceiling",
-                                     description=__doc__.splitlines()[0])  # fmt: skip
+    parser = argparse.ArgumentParser(
+        prog="python -m prefmpc_learner.labellers.ceiling", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-1"))
     parser.add_argument("--tastes", default=",".join(tastes), help="comma list of tastes")
     parser.add_argument("--parameterizations", default=",".join(PARAMETERIZATIONS))
