@@ -88,6 +88,8 @@ def test_weighted_settling_is_the_weighted_mean_of_the_outputs_settling():
     assert taste("weighted_settling", weights=[1.0, 3.0]).score(a) == pytest.approx(3.5)
     with pytest.raises(ValueError, match="weights must be 2 numbers"):
         taste("weighted_settling", weights=[1.0])
+    with pytest.raises(ValueError, match="weights must be 2 numbers"):
+        taste("weighted_settling", weights="heavy")
 
 
 def test_quadratic_costs_weigh_scaled_states_and_inputs():
@@ -99,7 +101,7 @@ def test_quadratic_costs_weigh_scaled_states_and_inputs():
     assert taste("state_heavy").score(a) == pytest.approx(states + 1e-3 * inputs)
     assert taste("input_heavy").score(a) == pytest.approx(states + 1e3 * inputs)
     assert taste("state_heavy", input_weight=2.0).score(a) == pytest.approx(states + 2 * inputs)
-    with pytest.raises(ValueError, match="state_weight must be > 0"):
+    with pytest.raises(ValueError, match="state_weight must be a number > 0"):
         taste("state_heavy", state_weight=0.0)
 
 
@@ -186,3 +188,18 @@ def test_deadline_meets_first_then_least_energy():
 def test_every_taste_refuses_an_option_it_does_not_take():
     with pytest.raises(ValueError, match=r"'itae': unknown option\(s\) \['output'\]"):
         taste("itae", output=1)
+
+
+@pytest.mark.parametrize(
+    ("name", "option", "value"),
+    [
+        ("no_overshoot", "bound", "big"),
+        ("no_overshoot", "bound", -1.0),
+        ("input_peak", "fraction", 0.0),
+        ("smooth_input", "output_weight", float("nan")),
+        ("input_heavy", "input_weight", True),
+    ],
+)
+def test_a_bad_option_value_names_the_taste_and_the_option(name, option, value):
+    with pytest.raises(ValueError, match=f"labeller '{name}': {option} must be a number"):
+        taste(name, **{option: value})

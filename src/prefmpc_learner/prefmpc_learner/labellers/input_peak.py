@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from prefmpc_learner.labellers.noise import Noise
-from prefmpc_learner.labellers.options import read_options
+from prefmpc_learner.labellers.options import number, read_options
 from prefmpc_learner.labellers.protocol import Band, LabellerContext
 from prefmpc_learner.labellers.scored import ScoredTaste, by_class
 from prefmpc_learner.metrics import settling_time
@@ -49,6 +49,11 @@ class InputPeak(ScoredTaste):
         return (np.abs(u) / self.limit).max(axis=(-2, -1))
 
     def score_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if u.shape[1] > self.n_steps:
+            raise ValueError(
+                f"labeller {self.name!r} was made for runs of at most "
+                f"{self.n_steps} steps, got {u.shape[1]}"
+            )
         kappa = np.asarray(settling_time(x @ self.C.T, None, self.eps), dtype=float)
         return kappa + (self.n_steps + 1) * (self.peak(u) > 1.0)
 
@@ -68,8 +73,8 @@ class InputPeak(ScoredTaste):
 
 def make(context: LabellerContext) -> InputPeak:
     own, noise = read_options(context, InputPeak.name, {"fraction": 0.5})
-    fraction = float(own["fraction"])
-    if not 0.0 < fraction <= 1.0:
+    fraction = number(own["fraction"], "fraction", InputPeak.name, positive=True)
+    if fraction > 1.0:
         raise ValueError(f"labeller {InputPeak.name!r}: fraction must be in (0, 1], got {fraction}")
     plant = context.plant
     reach = np.maximum(

@@ -18,7 +18,7 @@ import numpy as np
 from prefmpc_learner.labellers.noise import NOISE_OPTIONS, Noise
 from prefmpc_learner.labellers.protocol import LabellerContext
 
-__all__ = ["Units", "output_index", "output_names", "read_options"]
+__all__ = ["Units", "number", "output_index", "output_names", "read_options"]
 
 
 def read_options(
@@ -38,6 +38,19 @@ def read_options(
     except (TypeError, ValueError) as exc:
         raise ValueError(f"labeller {name!r}: {exc}") from None
     return own, noise
+
+
+def number(value: Any, option: str, taste: str, *, positive: bool = False) -> float:
+    """The option ``value`` as a finite float (> 0 if ``positive``, else >= 0), or an error
+    naming the taste and the option."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = float("nan")
+    if isinstance(value, bool) or not np.isfinite(x) or x < 0.0 or (positive and x == 0.0):
+        bound = "> 0" if positive else ">= 0"
+        raise ValueError(f"labeller {taste!r}: {option} must be a number {bound}, got {value!r}")
+    return x
 
 
 def output_names(plant: Any) -> tuple[str, ...]:

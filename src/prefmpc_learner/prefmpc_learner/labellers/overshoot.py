@@ -17,7 +17,7 @@ import numpy as np
 
 from prefmpc_learner.labellers.measures import outputs, overshoot
 from prefmpc_learner.labellers.noise import Noise
-from prefmpc_learner.labellers.options import Units, read_options
+from prefmpc_learner.labellers.options import Units, number, read_options
 from prefmpc_learner.labellers.protocol import Band, LabellerContext
 from prefmpc_learner.labellers.scored import ScoredTaste, by_class
 from prefmpc_learner.metrics import settling_time
@@ -44,10 +44,13 @@ class NoOvershoot(ScoredTaste):
         super().__init__(noise, rng)
         self.C, self.eps, self.bound = np.asarray(C, float), float(eps), float(bound)
         self.n_steps, self.units = int(n_steps), units
-        if not (np.isfinite(self.bound) and self.bound >= 0.0):
-            raise ValueError(f"labeller {self.name!r}: bound must be >= 0, got {bound}")
 
     def score_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if u.shape[1] > self.n_steps:
+            raise ValueError(
+                f"labeller {self.name!r} was made for runs of at most "
+                f"{self.n_steps} steps, got {u.shape[1]}"
+            )
         y = outputs(x, self.C)
         kappa = np.asarray(settling_time(y, None, self.eps), dtype=float)
         crossed = (overshoot(y, self.eps) > self.bound).any(axis=-1)
@@ -72,7 +75,7 @@ def make(context: LabellerContext) -> NoOvershoot:
     return NoOvershoot(
         context.plant.C,
         context.eps,
-        float(own["bound"]),
+        number(own["bound"], "bound", NoOvershoot.name),
         context.n_steps,
         Units.of(context.plant),
         noise,

@@ -22,7 +22,7 @@ import numpy as np
 
 from prefmpc_learner.labellers.measures import quadratic
 from prefmpc_learner.labellers.noise import Noise
-from prefmpc_learner.labellers.options import Units, read_options
+from prefmpc_learner.labellers.options import Units, number, read_options
 from prefmpc_learner.labellers.protocol import LabellerContext
 from prefmpc_learner.labellers.scored import RELATIVE, ScoredTaste
 
@@ -84,9 +84,7 @@ def _weights(context: LabellerContext, taste: type[QuadraticCost]) -> tuple[dict
     q, r = taste.base_weights
     own, noise = read_options(context, taste.name, {"state_weight": q, "input_weight": r})
     for key in own:
-        value = own[key] = float(own[key])
-        if not (np.isfinite(value) and value > 0.0):
-            raise ValueError(f"labeller {taste.name!r}: {key} must be > 0, got {value}")
+        own[key] = number(own[key], key, taste.name, positive=True)
     return own, noise
 
 

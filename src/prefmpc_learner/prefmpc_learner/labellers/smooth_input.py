@@ -14,7 +14,7 @@ import numpy as np
 
 from prefmpc_learner.labellers.measures import outputs
 from prefmpc_learner.labellers.noise import Noise
-from prefmpc_learner.labellers.options import Units, read_options
+from prefmpc_learner.labellers.options import Units, number, read_options
 from prefmpc_learner.labellers.protocol import LabellerContext
 from prefmpc_learner.labellers.scored import RELATIVE, ScoredTaste
 
@@ -38,8 +38,6 @@ class SmoothInput(ScoredTaste):
     ) -> None:
         super().__init__(noise, rng)
         self.C, self.output_weight, self.units = np.asarray(C, float), float(output_weight), units
-        if not (np.isfinite(self.output_weight) and self.output_weight >= 0.0):
-            raise ValueError(f"labeller {self.name!r}: output_weight must be >= 0")
 
     def score_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         v = u / self.units.u
@@ -54,5 +52,9 @@ class SmoothInput(ScoredTaste):
 def make(context: LabellerContext) -> SmoothInput:
     own, noise = read_options(context, SmoothInput.name, {"output_weight": 1.0})
     return SmoothInput(
-        context.plant.C, float(own["output_weight"]), Units.of(context.plant), noise, context.rng
+        context.plant.C,
+        number(own["output_weight"], "output_weight", SmoothInput.name),
+        Units.of(context.plant),
+        noise,
+        context.rng,
     )

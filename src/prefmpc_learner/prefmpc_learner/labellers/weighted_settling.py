@@ -38,7 +38,10 @@ class WeightedSettling(ScoredTaste):
     ) -> None:
         super().__init__(noise, rng)
         self.C, self.eps = np.asarray(C, float), float(eps)
-        w = np.asarray(weights, dtype=float)
+        try:
+            w = np.asarray(weights, dtype=float)
+        except (TypeError, ValueError):
+            w = np.full(0, np.nan)
         if w.shape != (self.C.shape[0],) or np.any(~np.isfinite(w)) or np.any(w < 0) or not w.sum():
             raise ValueError(
                 f"labeller {self.name!r}: weights must be {self.C.shape[0]} numbers "
