@@ -18,7 +18,7 @@ is a ceiling in practice, not in theory: CMA-ES is a local search with a global 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -197,9 +197,10 @@ def measure_seed(
     n_train: int,
     n_test: int,
     plant_name: str = "oscillating_masses",
-) -> dict[str, Any]:
+) -> Iterator[tuple[str, dict[str, Any]]]:
     """Every taste's ceilings on one seed against its ten C^0 controllers, all scored on the
-    experiment's test states of that seed (`experiment_seed.run_seed` draws the same)."""
+    experiment's test states of that seed (`experiment_seed.run_seed` draws the same); one
+    (taste, row) at a time."""
     from prefmpc_learner.labellers.build import make_labeller
     from prefmpc_learner.labellers.protocol import LabellerContext
     from prefmpc_learner.problem import ALConfig, split_generators
@@ -218,7 +219,6 @@ def measure_seed(
         simulate_batch(plant, th, test_x0, config.n_steps, horizon=config.horizon).rollout
         for th in problem.controllers.values()
     ]
-    out: dict[str, Any] = {}
     for name in tastes:
         context = LabellerContext(plant, config.eps, config.n_steps, np.random.default_rng(0))
         taste = make_labeller(name, context)
@@ -256,8 +256,7 @@ def measure_seed(
                 "seconds": found.seconds,
                 "params": found.params.tolist(),
             }
-        out[name] = row
-    return out
+        yield name, row
 
 
 def table_markdown(doc: dict[str, Any]) -> str:
@@ -314,8 +313,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "budget": args.budget,
         "seeds": {},
     }
+    args.out.mkdir(parents=True, exist_ok=True)
     for seed in args.seeds:
-        doc["seeds"][str(seed)] = measure_seed(
+        rows = measure_seed(
             seed,
             args.tastes.split(","),
             kinds,
@@ -324,10 +324,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             n_train=args.train_states,
             n_test=args.test_states,
         )
-        print(f"seed {seed} done", flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "ceiling.json").write_text(json.dumps(doc, indent=1))
-    (args.out / "ceiling.md").write_text(table_markdown(doc))
+        for name, row in rows:  # written as they come: a long measurement keeps what it has
+            doc["seeds"].setdefault(str(seed), {})[name] = row
+            (args.out / "ceiling.json").write_text(json.dumps(doc, indent=1))
+            (args.out / "ceiling.md").write_text(table_markdown(doc))
+            print(f"seed {seed} {name} done", flush=True)
     print(table_markdown(doc))
     return 0
 
