@@ -11,13 +11,17 @@ own is given by its import path ``package.module:attribute`` wherever a name is 
 - `ACQUISITIONS`: the pool-based strategy's score (`loop.acquisitions.base.Acquisition`).
 - `QS_STATES`: how query synthesis picks its state and opponent (`loop.qs_states.base`).
 - `RECIPES`: how a theta is learned from the labels (`loop.recipes.base.Recipe`).
+- `LABELLERS`: who answers a query (a factory ``factory(LabellerContext) -> Labeller``,
+  `labellers.protocol`). Tag "held_out": a taste of the suite kept out of every design
+  decision of the learner, on which the product is judged as on tastes nobody tuned on
+  (docs: labellers); "person": a person model over a taste, not a taste.
 """
 
 from __future__ import annotations
 
 from prefmpc_common.registry import Registry
 
-__all__ = ["ACQUISITIONS", "QS_STATES", "RECIPES", "STRATEGIES", "is_peer"]
+__all__ = ["ACQUISITIONS", "LABELLERS", "QS_STATES", "RECIPES", "STRATEGIES", "is_peer"]
 
 _L = "prefmpc_learner"
 
@@ -60,6 +64,83 @@ RECIPES = Registry(
     [
         ("paper", f"{_L}.loop.recipes.paper:PaperRecipe", "the paper's two fits, kept by eval"),
         ("prefmpc", f"{_L}.loop.recipes.prefmpc:PrefmpcRecipe", "certified fit, label model"),
+    ],
+)
+
+LABELLERS = Registry(
+    "labeller",
+    [
+        (
+            "paper",
+            f"{_L}.labellers.paper:make",
+            "the paper's rule: first to settle ||y|| <= eps, then max |u|",
+        ),
+        (
+            "output_settling",
+            f"{_L}.labellers.output_settling:make",
+            "first to settle one output (option output, default the first)",
+        ),
+        (
+            "weighted_settling",
+            f"{_L}.labellers.weighted_settling:make",
+            "smallest weighted mean of the outputs' own settling times (option weights)",
+        ),
+        (
+            "state_heavy",
+            f"{_L}.labellers.quadratic:make_state_heavy",
+            "smallest quadratic cost, states 1000x the inputs",
+        ),
+        (
+            "input_heavy",
+            f"{_L}.labellers.quadratic:make_input_heavy",
+            "smallest quadratic cost, inputs 1000x the states",
+        ),
+        (
+            "relative_motion",
+            f"{_L}.labellers.quadratic:make_relative_motion",
+            "[held out] smallest cost of neighbouring outputs' differences (cross terms)",
+            ["held_out"],
+        ),
+        (
+            "no_overshoot",
+            f"{_L}.labellers.overshoot:make",
+            "an overshooting run always loses, then first to settle",
+        ),
+        (
+            "input_peak",
+            f"{_L}.labellers.input_peak:make",
+            "[held out] a run past half the input range always loses, then first to settle",
+            ["held_out"],
+        ),
+        (
+            "smooth_input",
+            f"{_L}.labellers.smooth_input:make",
+            "smallest sum of squared input steps plus output energy",
+        ),
+        (
+            "itae",
+            f"{_L}.labellers.itae:make",
+            "[held out] smallest time-weighted absolute error",
+            ["held_out"],
+        ),
+        (
+            "deadline",
+            f"{_L}.labellers.deadline:make",
+            "[held out] settle by step N/3 first, then the least input energy",
+            ["held_out"],
+        ),
+        (
+            "bradley_terry",
+            f"{_L}.labellers.persons:make_bradley_terry",
+            "a person answering a taste (option taste) by Bradley-Terry, option temperature",
+            ["person"],
+        ),
+        (
+            "near_tie",
+            f"{_L}.labellers.persons:make_near_tie",
+            "a person answering a taste (option taste) by a coin on near-ties, option band",
+            ["person"],
+        ),
     ],
 )
 

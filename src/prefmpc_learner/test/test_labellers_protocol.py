@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from prefmpc_learner.labellers.build import make_labeller
-from prefmpc_learner.labellers.builtins import LABELLERS
 from prefmpc_learner.labellers.paper import PreferenceFunction
 from prefmpc_learner.labellers.protocol import Labeller, LabellerContext
 from prefmpc_learner.labellers.scored import ScoredTaste
+from prefmpc_learner.registries import LABELLERS
 from prefmpc_learner.trajectory import Trajectory
 from prefmpc_plant.model import LinearPlant, oscillating_masses
 
@@ -61,7 +61,7 @@ def pairs(seed: int = 2024) -> tuple[list[Trajectory], list[Trajectory]]:
 
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "paper_labels.json").read_text())
-PERSONS = ("bradley_terry", "near_tie")
+PERSONS = LABELLERS.names(tagged="person")
 
 
 def plant(nx: int, nu: int, ny: int) -> LinearPlant:
@@ -117,7 +117,7 @@ def test_the_held_out_tastes_are_marked_in_the_registry_and_their_description():
         if entry.name in PERSONS:
             continue
         held_out = make_labeller(entry.name, context).describe()["held_out"]
-        assert held_out == entry.summary.startswith("[held out]"), entry.name
+        assert held_out == ("held_out" in entry.tags) == entry.summary.startswith("[held out]")
     assert (
         sum(
             make_labeller(n, context).describe()["held_out"]

@@ -5,8 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from prefmpc_common.registry import RegistryError
-from prefmpc_learner.labellers.builtins import LABELLERS
 from prefmpc_learner.labellers.protocol import Labeller, LabellerContext
+from prefmpc_learner.registries import LABELLERS
 
 __all__ = ["is_labeller", "make_labeller"]
 

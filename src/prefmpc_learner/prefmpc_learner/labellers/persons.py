@@ -16,17 +16,16 @@ from typing import Any
 from prefmpc_learner.labellers.build import make_labeller
 from prefmpc_learner.labellers.protocol import LabellerContext
 from prefmpc_learner.labellers.scored import ScoredTaste
+from prefmpc_learner.registries import LABELLERS
 
-__all__ = ["PERSONS", "make_bradley_terry", "make_near_tie"]
-
-PERSONS = ("bradley_terry", "near_tie")
+__all__ = ["make_bradley_terry", "make_near_tie"]
 
 
 def _person(context: LabellerContext, name: str, option: str, key: str) -> ScoredTaste:
     """The taste of the option ``taste`` with the person's ``option`` given to it as ``key``."""
     options: dict[str, Any] = dict(context.options)
     taste = options.pop("taste", "paper")
-    if taste in PERSONS:
+    if taste in LABELLERS.names(tagged="person"):
         raise ValueError(f"labeller {name!r}: taste {taste!r} is a person model, not a taste")
     options[key] = options.pop(option, 1.0)
     labeller = make_labeller(taste, replace(context, options=options))

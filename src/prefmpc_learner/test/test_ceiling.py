@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prefmpc_learner.labellers.ceiling import ceiling, mean_score, theta_of
+from prefmpc_learner.experiment.ceiling import ceiling, mean_score, theta_of
 from prefmpc_learner.labellers.options import Units
 from prefmpc_learner.labellers.quadratic import QuadraticCost
 from prefmpc_plant.model import LinearPlant

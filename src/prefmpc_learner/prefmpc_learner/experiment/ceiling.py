@@ -199,15 +199,16 @@ def measure_seed(
     plant_name: str = "oscillating_masses",
 ) -> Iterator[tuple[str, dict[str, Any]]]:
     """Every taste's ceilings on one seed against its ten C^0 controllers, all scored on the
-    experiment's test states of that seed (`experiment_seed.run_seed` draws the same); one
+    experiment's test states of that seed (`experiment.seed.run_seed` draws the same); one
     (taste, row) at a time."""
+    from prefmpc_learner.config.al_config import ALConfig
     from prefmpc_learner.labellers.build import make_labeller
     from prefmpc_learner.labellers.protocol import LabellerContext
-    from prefmpc_learner.problem import ALConfig, split_generators
+    from prefmpc_learner.loop.problem import split_generators
     from prefmpc_plant.model import plant_by_name
 
     plant = plant_by_name(plant_name)
-    config = ALConfig(seed=int(seed))
+    config = ALConfig.flat(seed=int(seed))
     rng = np.random.default_rng(int(seed))
     problem, _ = split_generators(config, plant, rng)
     (g_test,) = rng.spawn(1)
@@ -216,11 +217,15 @@ def measure_seed(
         plant.sample_x0(np.random.default_rng([int(seed), TRAIN_STREAM]), n_train), dtype=float
     )
     c0 = [
-        simulate_batch(plant, th, test_x0, config.n_steps, horizon=config.horizon).rollout
+        simulate_batch(
+            plant, th, test_x0, config.sizes.n_steps, horizon=config.sizes.horizon
+        ).rollout
         for th in problem.controllers.values()
     ]
     for name in tastes:
-        context = LabellerContext(plant, config.eps, config.n_steps, np.random.default_rng(0))
+        context = LabellerContext(
+            plant, config.sizes.eps, config.sizes.n_steps, np.random.default_rng(0)
+        )
         taste = make_labeller(name, context)
         if not isinstance(taste, ScoredTaste):
             raise ValueError(f"labeller {name!r} has no score: no ceiling")
@@ -239,12 +244,12 @@ def measure_seed(
                 budget=budget,
                 population=population,
                 seed=int(seed),
-                horizon=config.horizon,
-                n_steps=config.n_steps,
+                horizon=config.sizes.horizon,
+                n_steps=config.sizes.n_steps,
             )
             row[kind] = {
                 "test": mean_score(
-                    taste, plant, found.theta, test_x0, config.horizon, config.n_steps
+                    taste, plant, found.theta, test_x0, config.sizes.horizon, config.sizes.n_steps
                 ),
                 "train": found.train_score,
                 "evaluations": found.evaluations,
@@ -284,18 +289,17 @@ def table_markdown(doc: dict[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m prefmpc_learner.labellers.ceiling``: the ceiling table (``--help``)."""
+    """``python -m prefmpc_learner.experiment.ceiling``: the ceiling table (``--help``)."""
     import argparse
     import json
     from pathlib import Path
 
-    from prefmpc_learner.experiment_config import parse_seeds
-    from prefmpc_learner.labellers.builtins import LABELLERS
-    from prefmpc_learner.labellers.persons import PERSONS
+    from prefmpc_learner.experiment.config import parse_seeds
+    from prefmpc_learner.registries import LABELLERS
 
-    tastes = [n for n in LABELLERS.names() if n not in PERSONS]
+    tastes = LABELLERS.names(untagged="person")
     parser = argparse.ArgumentParser(
-        prog="python -m prefmpc_learner.labellers.ceiling", description=__doc__.splitlines()[0]
+        prog="python -m prefmpc_learner.experiment.ceiling", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-1"))
     parser.add_argument("--tastes", default=",".join(tastes), help="comma list of tastes")
@@ -308,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     kinds = [k for k in args.parameterizations.split(",") if k]
     doc: dict[str, Any] = {
-        "command": "python -m prefmpc_learner.labellers.ceiling " + " ".join(argv or []),
+        "command": "python -m prefmpc_learner.experiment.ceiling " + " ".join(argv or []),
         "parameterizations": kinds,
         "budget": args.budget,
         "seeds": {},
