@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
+
+import yaml
 
 from prefmpc_common.config import add_flags, build, given
 from prefmpc_learner.config.settings import AL_SETTINGS, FLAGS
-from prefmpc_learner.registries import RECIPES, STRATEGIES
+from prefmpc_learner.registries import LABELLERS, RECIPES, STRATEGIES
 
 EXPERIMENT_LISTS = ("seed", "recipe", "diversity")
 """ALConfig fields that the experiment varies over its own lists (--seeds, --recipes, ...)."""
@@ -56,7 +59,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--beta",
         type=float,
         default=None,
-        help="Bradley-Terry noise: P(first preferred) = sigmoid(beta * settling-time difference)",
+        help="Bradley-Terry answers of every oracle: P(first preferred) = sigmoid(beta * d), d "
+        "the score difference in the taste's just noticeable differences (settling steps for "
+        "the paper's rule; beta = 1 / temperature)",
+    )
+    parser.add_argument(
+        "--oracle",
+        default="paper",
+        help=f"comma list of oracles ({LABELLERS.help()}) or import paths "
+        "package.module:factory; every run is made with each, named with @<oracle> for all but "
+        "paper",
+    )
+    parser.add_argument(
+        "--oracle-options",
+        default="{}",
+        help="the oracles' options, a YAML mapping by oracle, e.g. "
+        "'{output_settling: {output: y2}, bradley_terry: {taste: itae, temperature: 2}}'",
+    )
+    parser.add_argument(
+        "--oracle-timeout",
+        type=float,
+        default=5.0,
+        help="seconds an oracle may take per answer (0: no limit); one that does not answer "
+        "in time, raises or answers no label stops its run",
     )
     parser.add_argument(
         "--jobs",
@@ -83,6 +108,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def oracle_options(text: str) -> dict[str, dict[str, Any]]:
+    """The ``--oracle-options`` mapping {oracle: {option: value}}; ValueError if it is none."""
+    try:
+        options = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"--oracle-options is not YAML: {exc}") from None
+    if not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values()):
+        raise ValueError(f"--oracle-options must map each oracle to its options, got {text!r}")
+    return {str(k): dict(v) for k, v in options.items()}
+
+
+def check_oracles(config: Any) -> None:
+    """Build every oracle of ``config`` once (with its noise), so that a bad name, path or
+    option fails before any seed runs."""
+    import numpy as np
+
+    from prefmpc_learner.loop.drive import labeller_of
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(config.plant)
+    for oracle in config.oracles:
+        options = dict(config.oracle_options.get(oracle, {}))
+        if config.beta is not None:
+            options["beta"] = config.beta
+        if any(p > 0.0 for p in config.flip_probs):
+            options["flip_prob"] = max(config.flip_probs)
+        labeller_of(oracle, plant, config.al, np.random.default_rng(0), options)
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the experiment, write DIR/results.json, DIR/tables.md and the figures."""
     from prefmpc_learner.config.al_config import ALConfig
@@ -98,6 +152,9 @@ def main(args: argparse.Namespace) -> int:
             diversity=ex.parse_list(args.diversity, DIVERSITY_VARIANTS, "diversity variants"),
             flip_probs=ex.parse_floats(args.flip_probs, "flip probabilities"),
             beta=args.beta,
+            oracles=ex.parse_list(args.oracle, LABELLERS, "oracles"),
+            oracle_options=oracle_options(args.oracle_options),
+            oracle_timeout=args.oracle_timeout if args.oracle_timeout > 0 else None,
             n_test=args.test_states,
             n_curve=args.curve_states,
             plant=args.plant,
@@ -114,6 +171,7 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError("sizes must be non-negative")
         if al.sizes.n_controllers < 2 or al.sizes.n_initial < 1 or al.sizes.n_eval < 1:
             raise ValueError("need --controllers >= 2, --initial-size >= 1, --eval-states >= 1")
+        check_oracles(config)
     except ValueError as exc:
         print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
         return 2
@@ -123,7 +181,12 @@ def main(args: argparse.Namespace) -> int:
         f"wrote {args.out}/results.json, tables.md and figures: {len(config.seeds)} seeds, "
         f"{t['total_s']:.1f} s with {t['jobs']} job(s)"
     )
-    return 0
+    errors = doc["summary"].get("errors") or {}
+    for name, by_seed in errors.items():
+        for seed, message in by_seed.items():
+            print(f"prefmpc experiment: run {name} of seed {seed} stopped: {message}",
+                  file=sys.stderr)  # fmt: skip
+    return 1 if errors else 0
 
 
 if __name__ == "__main__":

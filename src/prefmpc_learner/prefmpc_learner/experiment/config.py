@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import itertools
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 from prefmpc_common.registry import Registry, is_import_path
 from prefmpc_learner.config.al_config import RECIPE_DEFAULTS, ALConfig
 from prefmpc_learner.jsonio import jsonable
+from prefmpc_learner.labellers.calls import DEFAULT_TIMEOUT
 from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
-from prefmpc_learner.registries import RECIPES, STRATEGIES, is_peer
+from prefmpc_learner.registries import LABELLERS, RECIPES, STRATEGIES, is_peer
 
 __all__ = [
     "BEST_C0",
@@ -83,6 +85,7 @@ class Run(NamedTuple):
     strategy: str
     diversity: str
     flip_prob: float
+    oracle: str = "paper"
 
     def al(self, base: ALConfig) -> ALConfig:
         """``base`` for this run; the paper's runs keep the paper's acquisition and QS state
@@ -106,8 +109,14 @@ class ExperimentConfig:
             where the pool score uses D^k (see `runs`).
         flip_probs: label noise levels: the oracle flips each label with this probability
             (0 = the paper's deterministic Pi_kappa); every run is made at every level.
-        beta: Bradley-Terry rationality of the oracle on the settling-time difference
-            (P(first preferred) = sigmoid(beta * dk)); None = the hard decision.
+        beta: Bradley-Terry rationality of the oracle per just noticeable difference of its
+            taste (P(first preferred) = sigmoid(beta * d), d in steps of settling time for the
+            paper's rule); None = the hard decision.
+        oracles: who answers (`registries.LABELLERS` names or import paths), a sweep axis:
+            every run is made with each; "paper" (the default) is the paper's rule.
+        oracle_options: options of each oracle by its name (the person model's ``beta`` and
+            ``flip_prob`` come from ``beta`` and ``flip_probs``).
+        oracle_timeout: seconds an oracle may take per answer (None: no limit).
         n_test: number of held-out test initial states.
         n_curve: the first this many test states evaluate every theta^k (the test curves).
         plant: plant name or YAML path (`prefmpc_plant.model.plant_by_name`).
@@ -122,13 +131,16 @@ class ExperimentConfig:
     diversity: tuple[str, ...] = (DEFAULT_DIVERSITY,)
     flip_probs: tuple[float, ...] = (0.0,)
     beta: float | None = None
+    oracles: tuple[str, ...] = ("paper",)
+    oracle_options: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    oracle_timeout: float | None = DEFAULT_TIMEOUT
     n_test: int = 200
     n_curve: int = 50
     plant: str = "oscillating_masses"
     al: ALConfig = dataclasses.field(default_factory=lambda: ALConfig.flat(recipe="prefmpc"))
 
     def __post_init__(self) -> None:
-        for name in ("seeds", "recipes", "strategies", "diversity", "flip_probs"):
+        for name in ("seeds", "recipes", "strategies", "diversity", "flip_probs", "oracles"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
@@ -137,6 +149,10 @@ class ExperimentConfig:
         parse_list(",".join(self.strategies), STRATEGIES, "strategies")
         parse_list(",".join(self.diversity), DIVERSITY_VARIANTS, "diversity variants")
         parse_floats(",".join(map(str, self.flip_probs)), "flip probabilities")
+        parse_list(",".join(self.oracles), LABELLERS, "oracles")
+        stray = sorted(set(self.oracle_options) - set(self.oracles))
+        if stray:
+            raise ValueError(f"oracle options for {stray}, which are not among the oracles")
         if self.beta is not None and not self.beta > 0.0:
             raise ValueError("beta must be > 0")
         if self.n_test < 1 or self.n_curve < 1:
@@ -152,23 +168,26 @@ class ExperimentConfig:
         the peers of that noise level.
 
         Names: "<recipe>/<strategy>" ("pool[<variant>]" for the other D^k variants), a peer's
-        "<strategy>", with "@flip<p>" appended at a noise level p > 0. D^k variants are runs
+        "<strategy>", with "@<oracle>" appended for an oracle other than "paper", then
+        "@flip<p>" at a noise level p > 0. D^k variants are runs
         only where the pool score uses D^k: the paper's runs, and prefmpc's with
         ``al.query.acquisition == "ud"``.
         """
         out = []
         learners = [s for s in self.strategies if not is_peer(s)]
         peers = [s for s in self.strategies if is_peer(s)]
-        for flip in self.flip_probs:
-            suffix = f"@flip{flip:g}" if flip > 0.0 else ""
+        for flip, oracle in itertools.product(self.flip_probs, self.oracles):
+            suffix = ("" if oracle == "paper" else f"@{oracle}") + (
+                f"@flip{flip:g}" if flip > 0.0 else ""
+            )
             for recipe in self.recipes:
                 for s in learners:
                     uses_dk = recipe == "paper" or self.al.query.acquisition == "ud"
                     variants = self.diversity if s == "pool" and uses_dk else (DEFAULT_DIVERSITY,)
                     for v in variants:
                         base = s if s != "pool" or v == DEFAULT_DIVERSITY else f"pool[{v}]"
-                        out.append(Run(f"{recipe}/{base}{suffix}", recipe, s, v, flip))
-            out += [Run(f"{s}{suffix}", None, s, DEFAULT_DIVERSITY, flip) for s in peers]
+                        out.append(Run(f"{recipe}/{base}{suffix}", recipe, s, v, flip, oracle))
+            out += [Run(f"{s}{suffix}", None, s, DEFAULT_DIVERSITY, flip, oracle) for s in peers]
         return tuple(out)
 
     def to_dict(self) -> dict[str, Any]:
@@ -182,6 +201,8 @@ class ExperimentConfig:
             "diversity": list(self.diversity),
             "flip_probs": list(self.flip_probs),
             "beta": self.beta,
+            "oracles": list(self.oracles),
+            "oracle_options": {k: dict(v) for k, v in self.oracle_options.items()},
             "runs": [r.name for r in self.runs()],
             "n_test": self.n_test,
             "n_curve": self.n_curve,

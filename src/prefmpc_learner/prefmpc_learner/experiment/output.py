@@ -24,7 +24,7 @@ def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     paths["results"].write_text(dumps(doc))
     paths["tables"].write_text(tables_markdown(doc))
     summary = doc["summary"]
-    runs = doc["config"]["runs"]
+    runs = [n for n in doc["config"]["runs"] if n in summary["curves"]]  # not a stopped run
     meta = next(iter(doc["seeds"].values()))["strategies"]
     clean = [n for n in runs if meta[n]["flip_prob"] == 0.0]
     fulls = {n: n for n in clean if meta[n]["strategy"] == "full"}

@@ -6,8 +6,11 @@ Documented choices:
   generator and one loop generator per strategy exactly as `run_direct`; every run of a
   strategy (each recipe, D^k variant and noise level) starts from a fresh copy of that
   strategy's generator, so runs of one seed are paired. The test states are
-  ``plant.sample_x0(rng.spawn(1)[0], n_test)`` (a third child, independent of the rest). A noisy
-  oracle draws from ``default_rng([s, crc32(run name)])``.
+  ``plant.sample_x0(rng.spawn(1)[0], n_test)`` (a third child, independent of the rest). A run's
+  oracle (`registries.LABELLERS`, with the person model of ``beta`` and the run's flip
+  probability) draws from ``default_rng([s, crc32(run name)])``.
+- An oracle that fails (raises, answers no label, hangs) stops its run: the run's entry holds
+  the ``error`` and the answers it had (``answered``), the other runs go on.
 - Trajectories come from the batched exact closed loop (`BatchSimulator`), which equals the
   per-step MPC to ~1e-9 where both certify; ``fallbacks`` counts members it re-simulated with
   the per-step MPC.
@@ -33,15 +36,27 @@ from typing import Any
 
 import numpy as np
 
-from prefmpc_learner.experiment.config import BEST_C0, ExperimentConfig
+from prefmpc_learner.experiment.config import BEST_C0, ExperimentConfig, Run
 from prefmpc_learner.experiment.evaluation import Scorer, metrics_block
 from prefmpc_learner.experiment.stats import compare_to_full
-from prefmpc_learner.labellers.paper import PreferenceFunction
-from prefmpc_learner.loop.drive import BatchSimulator, drive
+from prefmpc_learner.labellers.calls import GuardedLabeller, LabellerError
+from prefmpc_learner.loop.drive import BatchSimulator, drive, labeller_of
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import split_generators
 
-__all__ = ["run_seed"]
+__all__ = ["failed_run", "run_seed"]
+
+
+def failed_run(run: Run, error: LabellerError) -> dict[str, Any]:
+    """The entry of a run its oracle stopped: the error and every answer it had given."""
+    partial = error.partial
+    answered = [] if partial is None else [
+        {"pair": pid, "first": list(partial.pairs[pid][0]), "second": list(partial.pairs[pid][1]),
+         "label": label}
+        for pid, label in sorted(partial.labels.items())
+    ]  # fmt: skip
+    return {"recipe": run.recipe, "strategy": run.strategy, "flip_prob": run.flip_prob,
+            "oracle": run.oracle, "error": str(error), "answered": answered}  # fmt: skip
 
 
 def run_seed(
@@ -65,7 +80,7 @@ def run_seed(
     test_x0 = np.asarray(plant.sample_x0(g_test, config.n_test), dtype=float)
     simulator = BatchSimulator(plant, al.sizes.horizon)
     score = Scorer(plant, al.sizes.horizon, al.sizes.n_steps, problem.C, al.sizes.eps)
-    caches: dict[float, dict] = {}
+    caches: dict[tuple[str, float], dict] = {}
     runs: dict[str, dict[str, Any]] = {}
     timing: dict[str, Any] = {}
     loop_s: dict[str, float] = {}
@@ -73,17 +88,24 @@ def run_seed(
 
     for run in config.runs():
         t0 = time.perf_counter()
-        if run.flip_prob > 0.0 or config.beta is not None:
-            oracle_rng = np.random.default_rng([int(seed), zlib.crc32(run.name.encode())])
-            oracle = PreferenceFunction(
-                problem.C, al.sizes.eps, beta=config.beta, flip_prob=run.flip_prob, rng=oracle_rng
-            )
-        else:
-            oracle = PreferenceFunction(problem.C, al.sizes.eps)
+        oracle_rng = np.random.default_rng([int(seed), zlib.crc32(run.name.encode())])
+        options = dict(config.oracle_options.get(run.oracle, {}))
+        if config.beta is not None:
+            options["beta"] = config.beta
+        if run.flip_prob > 0.0:
+            options["flip_prob"] = run.flip_prob
+        oracle = labeller_of(run.oracle, plant, al, oracle_rng, options)
+        guard = GuardedLabeller(oracle, run.oracle, config.oracle_timeout)
         loop_rng = np.random.default_rng(loop_rngs.seed_sequence(run.strategy))
         cfg = run.al(al)
         loop = make_loop(problem, run.strategy, cfg, loop_rng, run.name)
-        res = drive(loop, simulator, oracle, caches.setdefault(run.flip_prob, {}))
+        try:
+            res = drive(loop, simulator, guard, caches.setdefault((run.oracle, run.flip_prob), {}))
+        except LabellerError as exc:
+            runs[run.name] = failed_run(run, exc)
+            if progress is not None:
+                progress(run.name)
+            continue
         loop_s[run.name] = time.perf_counter() - t0
         final = res.final
         curve = [score(h.theta, test_x0[: config.n_curve]) for h in res.history[:-1]]
@@ -97,6 +119,7 @@ def run_seed(
             if run.strategy == "pool" and cfg.query.acquisition == "ud"
             else None,
             "flip_prob": run.flip_prob,
+            "oracle": run.oracle,
             "n_labels": final.n_labels,
             "controller_id": final.controller_id,
             "theta": final.theta.to_dict(),
@@ -141,10 +164,11 @@ def run_seed(
     if progress is not None:
         progress(BEST_C0)
 
-    # each run against "full" of its own recipe and noise level; best C^0 against each full
-    fulls = {(r.recipe, r.flip_prob): r.name for r in config.runs() if r.strategy == "full"}
-    for run in config.runs():
-        full = fulls.get((run.recipe, run.flip_prob))
+    # each run against "full" of its own recipe, noise level and oracle; best C^0 against each
+    done = [r for r in config.runs() if r.name in tests]
+    fulls = {(r.recipe, r.flip_prob, r.oracle): r.name for r in done if r.strategy == "full"}
+    for run in done:
+        full = fulls.get((run.recipe, run.flip_prob, run.oracle))
         if full is not None and run.name != full:
             runs[run.name]["final"]["vs_full"] = compare_to_full(*tests[run.name], *tests[full])
     best_c0["vs_full"] = {

@@ -170,9 +170,11 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
     settling at `LABEL_MARKS`; paired differences against "random" and the best C^0; labels
     needed to reach the targets."""
     seeds = list(doc["seeds"].values())
-    runs = list(seeds[0]["strategies"])
+    errors = {n: {seed: s["strategies"][n]["error"] for seed, s in doc["seeds"].items()
+                  if "error" in s["strategies"][n]} for n in seeds[0]["strategies"]}  # fmt: skip
+    runs = [n for n in seeds[0]["strategies"] if not errors[n]]  # a stopped run: no numbers
     meta = {n: seeds[0]["strategies"][n] for n in runs}
-    group = lambda n: (meta[n]["recipe"], meta[n]["flip_prob"])  # noqa: E731
+    group = lambda n: (meta[n]["recipe"], meta[n]["flip_prob"], meta[n].get("oracle"))  # noqa: E731
     fulls = {group(n): n for n in runs if meta[n]["strategy"] == "full"}
     first_full = next(iter(fulls.values()), None)
 
@@ -243,4 +245,6 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
         "paired_vs_best_c0": vs_best,
         "labels_to_target": targets,
         "fallbacks": int(sum(s.get("fallbacks", 0) for s in seeds)),
+        # the runs an oracle stopped, by seed (present only when there are some)
+        **({"errors": {n: e for n, e in errors.items() if e}} if any(errors.values()) else {}),
     }

@@ -35,6 +35,11 @@ def _table(headers: list[str], rows: list[list[Any]]) -> list[str]:
     return [tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True), ""]
 
 
+def _oracle(meta: dict[str, dict[str, Any]], name: str) -> str:
+    """The oracle that answered run ``name`` ("—" for the best C^0, which asks none)."""
+    return str(meta[name].get("oracle", "paper")) if name in meta else "—"
+
+
 def _comparison(
     controllers: dict[str, dict[str, Any]],
     meta: dict[str, dict[str, Any]],
@@ -46,20 +51,41 @@ def _comparison(
     for name in names:
         c = controllers[name]
         eq = fmt(c["equal_settling"], 1, n)
-        rows.append([name, fmt(c["u_learned_avg"], 2, n), fmt(c["u_learned_max"], 2, n),
-                     fmt(c["u_learned_min"], 2, n), eq, fmt(c["preferred_and_equal"], 1, n),
-                     fmt(c["preferred_over_full"], 2, n), fmt(c["test_mean_settling"], 2, n),
-                     fmt(c["test_max_settling"], 1, n)])  # fmt: skip
+        rows.append(
+            [
+                name,
+                _oracle(meta, name),
+                fmt(c["u_learned_avg"], 2, n),
+                fmt(c["u_learned_max"], 2, n),
+                fmt(c["u_learned_min"], 2, n),
+                eq,
+                fmt(c["preferred_and_equal"], 1, n),
+                fmt(c["preferred_over_full"], 2, n),
+                fmt(c["test_mean_settling"], 2, n),
+                fmt(c["test_max_settling"], 1, n),
+            ]
+        )
         f = controllers[full]
-        rows.append([f"{full} vs {name}", fmt(c["u_full_avg"], 2, n), fmt(c["u_full_max"], 2, n),
-                     fmt(c["u_full_min"], 2, n), eq, "—", "—", fmt(f["test_mean_settling"], 2, n),
-                     fmt(f["test_max_settling"], 1, n)])  # fmt: skip
-    headers = ["model", "Avg", "Max", "Min", "equal settling", "preferred & equal",
+        rows.append(
+            [
+                f"{full} vs {name}",
+                _oracle(meta, full),
+                fmt(c["u_full_avg"], 2, n),
+                fmt(c["u_full_max"], 2, n),
+                fmt(c["u_full_min"], 2, n),
+                eq,
+                "—",
+                "—",
+                fmt(f["test_mean_settling"], 2, n),
+                fmt(f["test_max_settling"], 1, n),
+            ]
+        )
+    headers = ["model", "oracle", "Avg", "Max", "Min", "equal settling", "preferred & equal",
                "preferred over full", "test mean settling", "test max settling"]  # fmt: skip
     return _table(headers, rows)
 
 
-def _against_labels(doc: dict[str, Any], n: int) -> list[str]:
+def _against_labels(doc: dict[str, Any], meta: dict[str, dict[str, Any]], n: int) -> list[str]:
     """Test settling (curve states) at `LABEL_MARKS` labels per run, the best C^0 on the same
     states, and each run's loop wall time per label (from the timing, when present)."""
     summary, n_curve = doc["summary"], doc["config"]["n_curve"]
@@ -68,16 +94,24 @@ def _against_labels(doc: dict[str, Any], n: int) -> list[str]:
     for name, cells in (summary.get("at_labels") or {}).items():
         labels = summary["controllers"][name]["n_labels"]
         wall = ci95([loop[name] / labels for loop in loops if name in loop])
-        rows.append([name, *(fmt(cells.get(str(m)), 2, n) for m in LABEL_MARKS), fmt(wall, 3)])
+        rows.append(
+            [
+                name,
+                _oracle(meta, name),
+                *(fmt(cells.get(str(m)), 2, n) for m in LABEL_MARKS),
+                fmt(wall, 3),
+            ]
+        )
     best = ci95([float(np.mean(s["best_c0"]["final"]["test"]["settling"][:n_curve]))
                  for s in doc["seeds"].values()])  # fmt: skip
-    rows.append(["best C^0", *(fmt(best, 2, n) for _ in LABEL_MARKS), "—"])
+    rows.append(["best C^0", "—", *(fmt(best, 2, n) for _ in LABEL_MARKS), "—"])
     out = [f"## Test settling against labels (the first {n_curve} test states)", "",
            "theta^k of the history entry with exactly that many labels (n/a: none; the AL "
            "runs start at |D^0| labels, the peers at 1). Wall time per label: the run's loop "
            "(its simulations, labels and fits; trajectories another run of the seed made are "
            "reused) divided by its labels, in seconds.", ""]  # fmt: skip
-    return out + _table(["run", *(f"{m} labels" for m in LABEL_MARKS), "wall s / label"], rows)
+    headers = ["run", "oracle", *(f"{m} labels" for m in LABEL_MARKS), "wall s / label"]
+    return out + _table(headers, rows)
 
 
 def _labels(ctrl: dict[str, Any]) -> str:
@@ -94,7 +128,7 @@ def tables_markdown(doc: dict[str, Any]) -> str:
     n = len(cfg["seeds"])
     n_test = cfg["n_test"]
     meta = next(iter(doc["seeds"].values()))["strategies"]
-    runs = cfg["runs"]
+    runs = [r for r in cfg["runs"] if r in controllers]  # a run its oracle stopped has none
     ci_note = "n=1, no CI" if n == 1 else f"mean ± 95% CI half-width over n={n} seeds"
     out = [
         "# prefmpc experiment",
@@ -105,7 +139,8 @@ def tables_markdown(doc: dict[str, Any]) -> str:
         f"horizon {al['horizon']}, N = {al['n_steps']} steps, eps = {al['eps']}; acquisition "
         f"{al['acquisition']}, QS state {al['qs_x0']}, label model {al.get('label_model')}, "
         f"policy {al.get('policy')}; {al['n_eval']} evaluation states, "
-        f"{n_test} test states; label noise: flip {cfg['flip_probs']}, beta {cfg['beta']}.",
+        f"{n_test} test states; oracles {', '.join(cfg.get('oracles', ['paper']))}; label "
+        f"noise: flip {cfg['flip_probs']}, beta {cfg['beta']}.",
         "",
         f"Cells: {ci_note}. Settling times in steps on the {n_test} held-out test states "
         f"(N = {al['n_steps']}: does not settle). unsettled: test trajectories that never "
@@ -118,11 +153,11 @@ def tables_markdown(doc: dict[str, Any]) -> str:
     rows = []
     for name in [*runs, "best_c0"]:
         c = controllers[name]
-        rows.append([name, _labels(c), fmt(c["test_mean_settling"], 2, n),
+        rows.append([name, _oracle(meta, name), _labels(c), fmt(c["test_mean_settling"], 2, n),
                      fmt(c["test_max_settling"], 1, n), c["test_unsettled_total"],
                      c.get("unstable_thetas_total", "—"), fmt(c["test_mean_max_u"], 3, n),
                      fmt(c["eval_mean_settling"], 2, n)])  # fmt: skip
-    out += _table(["controller", "labels", "test mean settling", "test max settling",
+    out += _table(["controller", "oracle", "labels", "test mean settling", "test max settling",
                    "unsettled", "unstable", "test mean max\\|u\\|", "eval mean settling"],
                   rows)  # fmt: skip
     references = (("random sampling", "paired_vs_random"), ("the best C^0", "paired_vs_best_c0"))
@@ -133,9 +168,18 @@ def tables_markdown(doc: dict[str, Any]) -> str:
         out += [f"## Paired differences against {title} (controller minus it, per seed)", "",
                 "Negative = settles faster. A CI entirely below 0 is a difference at the 5% level.",
                 ""]  # fmt: skip
-        out += _table(["controller", "test mean settling", "test max settling"],
-                      [[name, fmt(p["test_mean_settling"], 2, n), fmt(p["test_max_settling"], 1, n)]
-                       for name, p in paired.items()])  # fmt: skip
+        out += _table(
+            ["controller", "oracle", "test mean settling", "test max settling"],
+            [
+                [
+                    name,
+                    _oracle(meta, name),
+                    fmt(p["test_mean_settling"], 2, n),
+                    fmt(p["test_max_settling"], 1, n),
+                ]
+                for name, p in paired.items()
+            ],
+        )
     targets = summary.get("labels_to_target") or {}
     if targets:
         out += ["## Labels needed to reach a target (test mean settling <= target)", "",
@@ -144,17 +188,18 @@ def tables_markdown(doc: dict[str, Any]) -> str:
                 ""]  # fmt: skip
         rows = []
         for name, t in targets.items():
-            row = [name]
+            row = [name, _oracle(meta, name)]
             for key in ("best_c0", "full"):
                 r = t.get(key)
                 row += ["—", "—"] if r is None else [f"{r['reached']}/{r['of']}", fmt(r, 1)]
             rows.append(row)
-        out += _table(["run", "reached best C^0", "labels", "reached full", "labels"], rows)
-    out += _against_labels(doc, n)
+        out += _table(["run", "oracle", "reached best C^0", "labels", "reached full", "labels"],
+                      rows)  # fmt: skip
+    out += _against_labels(doc, meta, n)
     fulls = [r for r in runs if meta[r]["strategy"] == "full"]
     for full in fulls:
-        group = (meta[full]["recipe"], meta[full]["flip_prob"])
-        mates = [r for r in runs if (meta[r]["recipe"], meta[r]["flip_prob"]) == group]
+        key = lambda r: (meta[r]["recipe"], meta[r]["flip_prob"], meta[r].get("oracle"))  # noqa: E731
+        mates = [r for r in runs if key(r) == key(full)]
         pools = [r for r in mates if meta[r]["strategy"] == "pool"]
         qs = [r for r in mates if meta[r]["strategy"] == "qs"]
         others = [r for r in mates if meta[r]["strategy"] == "random"]
@@ -175,4 +220,21 @@ def tables_markdown(doc: dict[str, Any]) -> str:
         "= 1.",
         "",
     ]
+    errors = summary.get("errors") or {}
+    if errors:
+        out += [
+            "## Runs stopped by their oracle",
+            "",
+            "The oracle failed on a query; the run has no numbers above (its answers so far "
+            "are in results.json).",
+            "",
+        ]
+        out += _table(
+            ["run", "oracle", "seed", "error"],
+            [
+                [name, _oracle(meta, name), seed, message]
+                for name, by_seed in errors.items()
+                for seed, message in by_seed.items()
+            ],
+        )
     return "\n".join(out)

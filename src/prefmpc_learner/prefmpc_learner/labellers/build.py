@@ -22,6 +22,11 @@ def make_labeller(spec: str | Labeller, context: LabellerContext) -> Labeller:
     labeller object, used as it is: then the context's options must be empty). Every failure
     is a ValueError that names ``spec``."""
     if is_labeller(spec):
+        if context.options:
+            raise ValueError(
+                f"labeller {spec!r} is an object, it takes no options "
+                f"(got {sorted(context.options)})"
+            )
         return spec  # type: ignore[return-value]  # (a Labeller object, checked above)
     if not isinstance(spec, str):
         raise ValueError(f"labeller {spec!r}: give a name, an import path or a labeller object")

@@ -29,11 +29,15 @@ MAX_HUNG = 3
 
 
 class LabellerError(RuntimeError):
-    """A labeller failed on a query; ``labeller`` and ``query`` say which and where."""
+    """A labeller failed on a query; ``labeller`` and ``query`` say which and where. A driver
+    that stops a run on it keeps what was answered: ``partial`` (the stopped run's result so
+    far, its labels included) and ``finished`` (the runs that ended before it, by name)."""
 
     def __init__(self, labeller: str, query: str, problem: str) -> None:
         super().__init__(f"labeller {labeller!r} on {query}: {problem}")
         self.labeller, self.query, self.problem = labeller, query, problem
+        self.partial: Any = None
+        self.finished: dict[str, Any] = {}
 
 
 def as_label(value: Any) -> float | None:

@@ -1,22 +1,28 @@
-"""Driving AL loops without ROS: a simulator answers the loop's trajectories, an oracle its labels.
+"""Driving AL loops without ROS: a simulator answers the loop's trajectories, a labeller its labels.
 
 Two simulators answer a `SimulateRequest`, grouped by controller: `StepSimulator`, the per-step
 MPC (OSQP every tick, exactly the graph's MPC node, so `run_direct` equals a graph run bit for
 bit), and `BatchSimulator`, the batched exact closed loop (`prefmpc_mpc.batch`), the fast path
 of the experiment; both give the same trajectories to ~1e-9 wherever both certify the QP.
+The labeller (the "oracle") is any `labellers.protocol.Labeller`, asked through
+`labellers.calls.GuardedLabeller`: one that fails stops the run with a `LabellerError` that
+keeps the answers given.
 """
 
 from __future__ import annotations
 
+import zlib
 from collections import OrderedDict, defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from prefmpc_learner.blas import one_blas_thread
 from prefmpc_learner.config.al_config import ALConfig
-from prefmpc_learner.labellers.paper import PreferenceFunction
+from prefmpc_learner.labellers.build import make_labeller
+from prefmpc_learner.labellers.calls import DEFAULT_TIMEOUT, GuardedLabeller, LabellerError
+from prefmpc_learner.labellers.protocol import Labeller, LabellerContext
 from prefmpc_learner.loop.al_loop import ALLoop
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import TrajKey, split_generators
@@ -27,7 +33,7 @@ if TYPE_CHECKING:  # as in `trajectory`: the batch (and OSQP) loads with the fir
     from prefmpc_mpc.batch import BatchMPC
     from prefmpc_mpc.theta import Theta
 
-__all__ = ["BatchSimulator", "Simulator", "StepSimulator", "drive", "run_direct"]
+__all__ = ["BatchSimulator", "Simulator", "StepSimulator", "drive", "labeller_of", "run_direct"]
 
 
 class Simulator(Protocol):
@@ -109,14 +115,17 @@ class BatchSimulator:
 def drive(
     loop: ALLoop,
     simulator: Simulator,
-    oracle: PreferenceFunction,
+    oracle: Labeller | GuardedLabeller,
     cache: dict[TrajKey, Trajectory] | None = None,
 ) -> ALResult:
-    """Run ``loop`` to the end with ``simulator`` and ``oracle``.
+    """Run ``loop`` to the end with ``simulator`` and the labeller ``oracle`` (asked through a
+    `GuardedLabeller` of the default time limit unless it is one).
 
-    Trajectories are cached by key in ``cache`` (shared across loops of one `Problem`).
+    Trajectories are cached by key in ``cache`` (shared across loops of one `Problem`). A
+    labeller that fails raises `LabellerError` with ``partial``, the loop's result so far.
     """
     cache = {} if cache is None else cache
+    guard = oracle if isinstance(oracle, GuardedLabeller) else GuardedLabeller(oracle)
     while (request := loop.next_request()) is not None:
         if isinstance(request, SimulateRequest):
             missing = [t for t in request.tasks if t.key not in cache]
@@ -126,9 +135,29 @@ def drive(
                 loop.tell_trajectory(task.key, cache[task.key])
         else:
             for pair in request.tasks:
-                label = oracle.compare(loop.trajectory(pair.first), loop.trajectory(pair.second))
+                query = f"pair {pair.pair_id} ({pair.first} vs {pair.second}) of {loop.name}"
+                try:
+                    label = guard.ask(
+                        loop.trajectory(pair.first), loop.trajectory(pair.second), query
+                    )
+                except LabellerError as exc:
+                    exc.partial = loop.result()
+                    raise
                 loop.tell_label(pair.pair_id, label)
     return loop.result()
+
+
+def labeller_of(
+    spec: str | Labeller,
+    plant: Any,
+    config: ALConfig,
+    rng: np.random.Generator,
+    options: Mapping[str, Any] | None = None,
+) -> Labeller:
+    """The labeller ``spec`` (a name of `registries.LABELLERS`, an import path or a labeller)
+    on ``plant`` with the config's eps and steps, its random answers from ``rng``."""
+    context = LabellerContext(plant, config.sizes.eps, config.sizes.n_steps, rng, options or {})
+    return make_labeller(spec, context)
 
 
 def run_direct(
@@ -137,7 +166,9 @@ def run_direct(
     rng: np.random.Generator | None = None,
     *,
     simulator: Simulator | None = None,
-    oracle: PreferenceFunction | None = None,
+    oracle: str | Labeller = "paper",
+    oracle_options: Mapping[str, Any] | None = None,
+    oracle_timeout: float | None = DEFAULT_TIMEOUT,
 ) -> dict[str, ALResult]:
     """Run every strategy of ``config.sizes.strategies`` on one shared `Problem`, without ROS.
 
@@ -148,7 +179,16 @@ def run_direct(
             `split_generators`, so a strategy's numbers do not depend on which others run.
         simulator: default `StepSimulator` with the project's MPC (``config.sizes.horizon``): the
             graph's own controller, so a graph run equals this one bit for bit.
-        oracle: labeller (default: the paper's Pi_kappa with ``config.sizes.eps``).
+        oracle: who answers: a labeller name (`registries.LABELLERS`; default the paper's
+            Pi_kappa with ``config.sizes.eps``), an import path ``package.module:factory`` (one
+            labeller per strategy, its random answers from ``default_rng([seed,
+            crc32(strategy)])``) or a labeller object (shared by the strategies).
+        oracle_options: the labeller's options (a name or path only).
+        oracle_timeout: seconds per answer (None: no limit).
+
+    Raises:
+        LabellerError: the labeller failed; the runs that finished are its ``finished``, the
+            answers of the stopped one its ``partial``.
     """
     rng = np.random.default_rng(config.sizes.seed) if rng is None else rng
     problem, loop_rngs = split_generators(config, plant, rng)
@@ -157,9 +197,16 @@ def run_direct(
 
         mpc = MPC(plant, next(iter(problem.controllers.values())), horizon=config.sizes.horizon)
         simulator = StepSimulator(plant, mpc)
-    oracle = PreferenceFunction(problem.C, config.sizes.eps) if oracle is None else oracle
     cache: dict[TrajKey, Trajectory] = {}
-    return {
-        s: drive(make_loop(problem, s, config, loop_rngs[s]), simulator, oracle, cache)
-        for s in config.sizes.strategies
-    }
+    results: dict[str, ALResult] = {}
+    for s in config.sizes.strategies:
+        oracle_rng = np.random.default_rng([config.sizes.seed, zlib.crc32(s.encode())])
+        labeller = labeller_of(oracle, plant, config, oracle_rng, oracle_options)
+        name = oracle if isinstance(oracle, str) else None
+        guard = GuardedLabeller(labeller, name, oracle_timeout)
+        try:
+            results[s] = drive(make_loop(problem, s, config, loop_rngs[s]), simulator, guard, cache)
+        except LabellerError as exc:
+            exc.finished = dict(results)
+            raise
+    return results
