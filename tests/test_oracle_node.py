@@ -1,4 +1,5 @@
-"""The oracle node on real rclpy: the paper's preference, noisy teachers, malformed queries."""
+"""The oracle node on real rclpy: the paper's preference, noisy teachers, malformed queries, other
+labellers by name and import path, and labellers that fail."""
 
 from __future__ import annotations
 
@@ -83,3 +84,47 @@ def test_a_malformed_query_is_skipped_with_the_reason(ros_context, executor, dam
         query_id="q2",
     )
     assert good.preferred == Compare.Response.PREFER_FIRST
+
+
+def test_a_labeller_by_name_with_its_options(ros_context, executor):
+    params = [Parameter("labeller", value="output_settling"),
+              Parameter("labeller_options", value="{output: y2}"),
+              Parameter("n_steps", value=N)]  # fmt: skip
+    executor.add_node(OracleNode(context=ros_context, parameter_overrides=params))
+    # y2 (the second mass) never leaves the band in either: the smaller max |u| wins
+    gentle, hard = trajectory(2, 0.5), trajectory(4, 1.5)
+    answer = ask(ros_context, executor, trajectory_message(hard), trajectory_message(gentle))
+    assert answer.preferred == Compare.Response.PREFER_SECOND
+    assert answer.answered_by == "oracle:output_settling"
+    tie = ask(ros_context, executor, trajectory_message(gentle), trajectory_message(gentle), "q2")
+    assert tie.preferred == Compare.Response.TIE
+
+
+@pytest.mark.parametrize(
+    ("failure", "reason"),
+    [
+        ("raise", "raised RuntimeError: the user's code broke"),
+        ("none", "returned None, not a label"),
+        ("two", "returned 2, not a label"),
+        ("nan", "returned nan, not a label"),
+        ("text", "returned 'first', not a label"),
+        ("hang", "no answer within 0.3 s"),
+    ],
+)
+def test_a_failing_labeller_is_skipped_with_the_reason_and_the_node_keeps_serving(
+    ros_context, executor, failure, reason
+):
+    params = [
+        Parameter("labeller", value="labeller_helpers:first_fails"),
+        Parameter("labeller_options", value=f"{{failure: {failure}, answer: 0.0}}"),
+        Parameter("labeller_timeout", value=0.3),
+    ]
+    executor.add_node(OracleNode(context=ros_context, parameter_overrides=params))
+    first, second = trajectory_message(trajectory(2, 1.0)), trajectory_message(trajectory(3, 1.0))
+    answer = ask(ros_context, executor, first, second, query_id="q1")
+    assert answer.preferred == Compare.Response.SKIPPED
+    assert answer.comment.startswith("labeller failed: labeller 'labeller_helpers:first_fails' "
+                                     "on query 'q1': ")  # fmt: skip
+    assert reason in answer.comment
+    again = ask(ros_context, executor, first, second, query_id="q2")
+    assert again.preferred == Compare.Response.PREFER_SECOND

@@ -85,7 +85,9 @@ class ScoredTaste:
     def __init__(self, noise: Noise | None = None, rng: np.random.Generator | None = None):
         self.noise = Noise() if noise is None else noise
         if self.noise.noisy and rng is None:
-            raise ValueError(f"labeller {self.name!r}: a noisy person model needs an rng")
+            raise ValueError(
+                f"labeller {self.name!r}: a noisy person model needs a numpy Generator rng"
+            )
         self.rng = rng
 
     @property
