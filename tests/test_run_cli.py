@@ -128,3 +128,22 @@ def test_a_strategy_given_by_its_import_path_is_taken():
 
     path = "prefmpc_learner.loop.strategies.random:RandomSampling"
     assert learner_problem({"strategy": path}) is None
+
+
+def test_the_oracle_is_chosen_by_name_or_import_path_with_its_options():
+    from prefmpc_bringup.run_cli import overrides
+
+    args = parse("--oracle", "itae", "--oracle-options", "{temperature: 2}")
+    assert overrides(args) == {
+        "oracle": {"labeller": "itae", "labeller_options": "{temperature: 2}"}
+    }
+    assert overrides(parse("--oracle", "my.module:make")) == {
+        "oracle": {"labeller": "my.module:make"}
+    }
+    with pytest.raises(SystemExit, match="unknown labeller 'nobody'"):
+        overrides(parse("--oracle", "nobody"))
+    with pytest.raises(SystemExit, match="need --labeler oracle"):
+        overrides(parse("--oracle", "itae", "--labeler", "human"))
+    help_text = build_parser(["run"])._subparsers._actions[1].choices["run"].format_help()
+    assert "deadline" in help_text
+    assert "output_settling" in help_text

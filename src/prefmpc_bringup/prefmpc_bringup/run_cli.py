@@ -17,6 +17,7 @@ import yaml
 from prefmpc_bringup.params_file import ALL_NODES, check_renamed, default_params_file, sections
 from prefmpc_common.config import add_flags, given
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, FLAGS, GRAPH_STRATEGIES
+from prefmpc_learner.registries import LABELLERS
 
 RUN_FILE = "run.json"  # the options of a run, for --resume
 SAVED = ("processes", "params", "labeler", "no_record", "executor", "parameter_services",
@@ -66,6 +67,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="oracle",
         help="who answers the preference queries: the automatic oracle or a person (web page)",
     )
+    parser.add_argument(
+        "--oracle",
+        metavar="NAME|package.module:factory",
+        help=f"the oracle's labeller (default paper): {LABELLERS.help()}; the oracle node's "
+        "parameter labeller",
+    )
+    parser.add_argument(
+        "--oracle-options",
+        metavar="YAML",
+        help="the oracle's options, a YAML mapping, e.g. '{output: y2, temperature: 2}' (the "
+        "oracle node's parameter labeller_options)",
+    )
     parser.add_argument("--no-record", action="store_true", help="run without the recorder")
     parser.add_argument(
         "--executor",
@@ -102,6 +115,17 @@ def overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         check_renamed(node, values)
     everywhere = set(found.get(ALL_NODES, {}))
     result: dict[str, dict[str, Any]] = {}
+    if (args.oracle or args.oracle_options) and args.labeler != "oracle":
+        raise SystemExit("prefmpc run: --oracle and --oracle-options choose the oracle's "
+                         "labeller: they need --labeler oracle")  # fmt: skip
+    if args.oracle:
+        try:
+            LABELLERS.check(args.oracle)
+        except ValueError as exc:
+            raise SystemExit(f"prefmpc run: --oracle: {exc}") from None
+        result["oracle"] = {"labeller": args.oracle}
+    if args.oracle_options:
+        result.setdefault("oracle", {})["labeller_options"] = args.oracle_options
     if args.strategy:
         result["learner"] = {"strategy": args.strategy}
     for name, value in given(args, AL_SETTINGS).items():
