@@ -1,6 +1,7 @@
-"""Labellers that fail on their first query, then answer: the oracle node must answer SKIPPED
-with the reason and keep serving. Each is a factory, given to the node by import path
-``labeller_helpers:<name>`` (this folder is on the tests' Python path)."""
+"""A labeller that fails on one query (the first by default), and answers the others: the
+oracle node must answer SKIPPED with the reason and keep serving, a direct run must stop with
+the answers it had. Given by import path ``labeller_helpers:first_fails`` (this folder is on the
+tests' Python path)."""
 
 from __future__ import annotations
 
@@ -11,14 +12,15 @@ from prefmpc_learner.labellers.protocol import LabellerContext
 
 
 class FirstFails:
-    """Answers ``first`` (by the option ``answer``, default 1.0) after its first call fails."""
+    """Answers ``answer`` (option, default 1.0) but at its call number ``at`` (option, default
+    1), which fails by ``failure``: raise, hang, none, two, nan or text."""
 
-    def __init__(self, failure: str, answer: float) -> None:
-        self.failure, self.answer, self.calls = failure, answer, 0
+    def __init__(self, failure: str, answer: float, at: int) -> None:
+        self.failure, self.answer, self.at, self.calls = failure, answer, at, 0
 
     def compare(self, first: Any, second: Any) -> Any:
         self.calls += 1
-        if self.calls > 1:
+        if self.calls != self.at:
             return self.answer
         if self.failure == "raise":
             raise RuntimeError("the user's code broke")
@@ -33,4 +35,6 @@ class FirstFails:
 
 def first_fails(context: LabellerContext) -> FirstFails:
     options = dict(context.options)
-    return FirstFails(str(options.pop("failure")), float(options.pop("answer", 1.0)))
+    return FirstFails(
+        str(options.pop("failure")), float(options.pop("answer", 1.0)), int(options.pop("at", 1))
+    )
