@@ -197,9 +197,9 @@ def tables_markdown(doc: dict[str, Any]) -> str:
                       rows)  # fmt: skip
     out += _against_labels(doc, meta, n)
     fulls = [r for r in runs if meta[r]["strategy"] == "full"]
+    group = lambda r: (meta[r]["recipe"], meta[r]["flip_prob"], meta[r].get("oracle"))  # noqa: E731
     for full in fulls:
-        key = lambda r: (meta[r]["recipe"], meta[r]["flip_prob"], meta[r].get("oracle"))  # noqa: E731
-        mates = [r for r in runs if key(r) == key(full)]
+        mates = [r for r in runs if group(r) == group(full)]
         pools = [r for r in mates if meta[r]["strategy"] == "pool"]
         qs = [r for r in mates if meta[r]["strategy"] == "qs"]
         others = [r for r in mates if meta[r]["strategy"] == "random"]

@@ -85,7 +85,13 @@ class PreferenceFunction(ScoredTaste):
     def tie_break_arrays(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.abs(u).max(axis=(-2, -1))
 
-    def compare_scores(self, kappa_T, umax_T, kappa_S, umax_S) -> np.ndarray:
+    def compare_scores(
+        self,
+        kappa_T: npt.ArrayLike,
+        umax_T: npt.ArrayLike,
+        kappa_S: npt.ArrayLike,
+        umax_S: npt.ArrayLike,
+    ) -> np.ndarray:
         """Labels from precomputed (kappa, max |u|) of both runs, arrays of one shape."""
         kT, kS = np.asarray(kappa_T, dtype=float), np.asarray(kappa_S, dtype=float)
         uT, uS = np.broadcast_arrays(np.asarray(umax_T, float), np.asarray(umax_S, float))
