@@ -11,8 +11,9 @@ from scipy.stats import t
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.experiment import cli as experiment_cli
 from prefmpc_learner.experiment import config as ex
+from prefmpc_learner.experiment.intervals import ci95
 from prefmpc_learner.experiment.seed import run_seed
-from prefmpc_learner.experiment.stats import ci95, compare_to_full
+from prefmpc_learner.experiment.stats import compare_to_full
 from prefmpc_learner.loop.drive import BatchSimulator, run_direct
 from prefmpc_plant.model import oscillating_masses
 

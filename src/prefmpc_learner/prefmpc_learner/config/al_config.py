@@ -198,8 +198,8 @@ class SearchConfig:
     ``search_population`` candidates on a clipped-LQR model, log-scales within
     ``search_radius``, the ``search_checked`` best and the fit simulated exactly; a candidate
     counts only if the label model prefers its runs to the fit's with mean probability
-    ``search_preference``) or "fit" (the distilled fit as it is); "auto": search with a label
-    model, else fit."""
+    ``search_preference``; with ``search_anchors`` the C^0 controllers compete too) or "fit"
+    (the distilled fit as it is); "auto": search with a label model, else fit."""
 
     policy: str = AUTO
     search_rounds: int = 8
@@ -208,6 +208,7 @@ class SearchConfig:
     search_checked: int = 4
     search_states: int = 64
     search_preference: float = 0.5
+    search_anchors: bool = False
 
     def __post_init__(self) -> None:
         if self.policy != AUTO:

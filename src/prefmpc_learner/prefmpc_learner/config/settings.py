@@ -66,6 +66,8 @@ DESCRIPTIONS = {
     "search_states": "policy search: pair states (the first) the closed loops start from",
     "search_preference": "policy search: a candidate counts only if the label model prefers "
     "its runs to the fit's with this mean probability",
+    "search_anchors": "policy search: the C^0 controllers compete with its candidates, so the "
+    "published MPC is never one the label model likes less than all of them",
     "prefbo_candidates": "preference BO: new uniform points among which EUBO picks a query",
 }
 FLAGS = {

@@ -97,6 +97,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the first this many test states evaluate every theta^k (test curves, labels to "
         "a target)",
     )
+    parser.add_argument(
+        "--ceiling-budget",
+        type=int,
+        default=0,
+        help="evaluations of each scored oracle's ceiling search (CMA-ES with the taste's exact "
+        "scores), the yardstick of the gap closed in the taste tables; 0: no ceiling",
+    )
+    parser.add_argument(
+        "--ceiling-states", type=int, default=64, help="training states of the ceiling search"
+    )
+    parser.add_argument(
+        "--ceiling-cache",
+        default=None,
+        help="folder where ceiling searches are kept and found again (same plant, taste, "
+        "options and settings)",
+    )
     parser.add_argument("--plant", default="oscillating_masses", help="plant name or YAML")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_flags(
@@ -157,6 +173,8 @@ def main(args: argparse.Namespace) -> int:
             oracle_timeout=args.oracle_timeout if args.oracle_timeout > 0 else None,
             n_test=args.test_states,
             n_curve=args.curve_states,
+            ceiling_budget=args.ceiling_budget,
+            ceiling_states=args.ceiling_states,
             plant=args.plant,
             # recipe: the options are prefmpc's; each run sets its own (ExperimentConfig)
             al=build(ALConfig, OPTIONS, given(args, OPTIONS), recipe="prefmpc"),
@@ -175,7 +193,8 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
         return 2
-    doc = run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out)
+    doc = run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out,
+                         ceiling_cache=args.ceiling_cache)  # fmt: skip
     t = doc["timing"]
     print(
         f"wrote {args.out}/results.json, tables.md and figures: {len(config.seeds)} seeds, "

@@ -17,7 +17,7 @@ from typing import Any
 from tabulate import tabulate
 
 from prefmpc_learner.experiment.config import BEST_C0
-from prefmpc_learner.experiment.stats import ci95
+from prefmpc_learner.experiment.intervals import ci95
 
 __all__ = ["paired_difference"]
 

@@ -119,6 +119,9 @@ class ExperimentConfig:
         oracle_timeout: seconds an oracle may take per answer (None: no limit).
         n_test: number of held-out test initial states.
         n_curve: the first this many test states evaluate every theta^k (the test curves).
+        ceiling_budget: evaluations of each scored taste's ceiling search (CMA-ES,
+            `experiment.ceiling`), the yardstick of the gap closed; 0: no ceiling.
+        ceiling_states: the training states of that search (none of them a test state).
         plant: plant name or YAML path (`prefmpc_plant.model.plant_by_name`).
         al: sizes and training settings of every loop (its ``seed``, ``strategies``,
             ``recipe`` and ``diversity`` are set per seed / per run; its acquisition and QS
@@ -136,6 +139,8 @@ class ExperimentConfig:
     oracle_timeout: float | None = DEFAULT_TIMEOUT
     n_test: int = 200
     n_curve: int = 50
+    ceiling_budget: int = 0
+    ceiling_states: int = 64
     plant: str = "oscillating_masses"
     al: ALConfig = dataclasses.field(default_factory=lambda: ALConfig.flat(recipe="prefmpc"))
 
@@ -157,6 +162,8 @@ class ExperimentConfig:
             raise ValueError("beta must be > 0")
         if self.n_test < 1 or self.n_curve < 1:
             raise ValueError("n_test and n_curve must be >= 1")
+        if self.ceiling_budget < 0 or self.ceiling_states < 1:
+            raise ValueError("ceiling_budget must be >= 0 and ceiling_states >= 1")
         object.__setattr__(self, "n_curve", min(self.n_curve, self.n_test))
 
     @property
@@ -206,6 +213,8 @@ class ExperimentConfig:
             "runs": [r.name for r in self.runs()],
             "n_test": self.n_test,
             "n_curve": self.n_curve,
+            "ceiling_budget": self.ceiling_budget,
+            "ceiling_states": self.ceiling_states,
             "plant": self.plant,
             "al": jsonable(al),
         }

@@ -26,18 +26,57 @@ from prefmpc_learner.experiment.config import ExperimentConfig
 from prefmpc_learner.experiment.output import write_outputs
 from prefmpc_learner.experiment.seed import run_seed
 from prefmpc_learner.experiment.stats import summarize
+from prefmpc_learner.experiment.taste_measure import exact_tastes, taste_ceilings
+from prefmpc_mpc.theta import Theta
 
 __all__ = ["SCHEMA_VERSION", "run_experiment"]
 
 SCHEMA_VERSION = 2
 
 
-def _seed_task(config: ExperimentConfig, seed: int) -> dict[str, Any]:
+def _seed_task(config: ExperimentConfig, seed: int, ceilings: dict[str, Theta]) -> dict[str, Any]:
     """Worker body: run one seed, reporting finished runs through the worker's queue."""
     queue = _procenv.QUEUE
     report = None if queue is None else (lambda name: queue.put((seed, name)))
     with threadpool_limits(1):
-        return run_seed(config, seed, report)
+        return run_seed(config, seed, report, ceilings)
+
+
+def _ceiling_task(config: ExperimentConfig, oracle: str, cache: Path | None) -> dict[str, Any]:
+    """Worker body: the ceiling of one taste (`taste_measure.taste_ceilings`)."""
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(config.plant)
+    tastes = exact_tastes((oracle,), plant, config.al, config.oracle_options)
+    with threadpool_limits(1):
+        return taste_ceilings(config.plant, tastes, config.oracle_options,
+                              budget=config.ceiling_budget, n_train=config.ceiling_states,
+                              horizon=config.al.sizes.horizon, n_steps=config.al.sizes.n_steps,
+                              cache=cache)  # fmt: skip
+
+
+def _ceilings(
+    config: ExperimentConfig, jobs: int, cache: Path | None, single_thread: bool
+) -> dict[str, dict[str, Any]]:
+    """Every scored taste's ceiling (none when ``config.ceiling_budget`` is 0), one task per
+    taste on ``jobs`` processes."""
+    if config.ceiling_budget <= 0:
+        return {}
+    from prefmpc_plant.model import plant_by_name
+
+    plant = plant_by_name(config.plant)
+    oracles = list(exact_tastes(config.oracles, plant, config.al, config.oracle_options))
+    if jobs == 1 or len(oracles) == 1:
+        found = [_ceiling_task(config, o, cache) for o in oracles]
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(oracles)), mp_context=ctx,
+                                 initializer=_procenv.init_worker,
+                                 initargs=(None, single_thread)) as pool:  # fmt: skip
+            found = list(
+                pool.map(_ceiling_task, [config] * len(oracles), oracles, [cache] * len(oracles))
+            )
+    return {o: entry for one in found for o, entry in one.items()}
 
 
 def _versions() -> dict[str, str]:
@@ -59,6 +98,7 @@ def run_experiment(
     progress: bool = True,
     out: str | Path | None = None,
     single_thread: bool = True,
+    ceiling_cache: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run every seed of ``config`` (``jobs`` processes), summarize, optionally write ``out``.
 
@@ -95,13 +135,16 @@ def run_experiment(
         bar.set_postfix_str(f"seed {seed} {name}", refresh=False)
         bar.update(1)
 
+    found = _ceilings(config, jobs, None if ceiling_cache is None else Path(ceiling_cache),
+                      single_thread)  # fmt: skip
+    ceilings = {o: entry["theta"] for o, entry in found.items()}
     with bar:
         if jobs == 1:
             # one BLAS thread as in the workers: LAPACK's results (eigenvalues, the DARE) differ
             # in their last bits with the thread count, and results must not depend on --jobs
             with threadpool_limits(1):
                 for seed in seeds:
-                    results[seed] = run_seed(config, seed, partial(tick, seed))
+                    results[seed] = run_seed(config, seed, partial(tick, seed), ceilings)
         else:
             ctx = multiprocessing.get_context("spawn")
             queue = ctx.Queue()
@@ -119,7 +162,7 @@ def run_experiment(
                 initializer=_procenv.init_worker,
                 initargs=(queue, single_thread),
             ) as pool:
-                futures = {pool.submit(_seed_task, config, seed): seed for seed in seeds}
+                futures = {pool.submit(_seed_task, config, seed, ceilings): seed for seed in seeds}
                 pending = set(futures)
                 while pending:
                     done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
@@ -135,12 +178,19 @@ def run_experiment(
         "start_method": "in-process" if jobs == 1 else "spawn",
         "single_thread": bool(single_thread) if jobs > 1 else None,
         "per_seed_s": {str(s): results[s].pop("timing") for s in seeds},
+        "ceiling_s": {o: entry["seconds"] for o, entry in found.items()},
     }
     doc = {
         "schema": SCHEMA_VERSION,
         "config": {**config.to_dict(), "versions": _versions()},
         "seeds": {str(s): results[s] for s in seeds},
     }
+    if found:
+        doc["ceilings"] = {
+            o: {"theta": e["theta"].to_dict(), "train_score": e["train_score"],
+                "evaluations": e["evaluations"], "settings": e["settings"]}
+            for o, e in found.items()
+        }  # fmt: skip
     doc["summary"] = summarize(doc)
     doc["timing"] = timing
     if out is not None:

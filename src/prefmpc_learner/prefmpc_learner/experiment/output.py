@@ -50,4 +50,9 @@ def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
         best = summary["controllers"]["best_c0"]["test_mean_settling"]["mean"]
         paths["fig3"] = out / "fig3_labels.png"
         plot_test_vs_labels(summary, panels, paths["fig3"], {"best C^0": best} if best else None)
+    if doc["summary"].get("tastes", {}).get("runs"):
+        from prefmpc_learner.experiment.taste_tables import plot_gap_vs_answers
+
+        paths["fig4"] = out / "fig4_gap_vs_answers.png"
+        plot_gap_vs_answers(doc, paths["fig4"])
     return paths

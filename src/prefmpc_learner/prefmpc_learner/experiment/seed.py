@@ -31,18 +31,22 @@ from __future__ import annotations
 
 import time
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from prefmpc_learner.experiment.config import BEST_C0, ExperimentConfig, Run
 from prefmpc_learner.experiment.evaluation import Scorer, metrics_block
+from prefmpc_learner.experiment.intervals import LABEL_MARKS
 from prefmpc_learner.experiment.stats import compare_to_full
+from prefmpc_learner.experiment.taste_measure import TasteScorer, exact_tastes
 from prefmpc_learner.labellers.calls import GuardedLabeller, LabellerError
 from prefmpc_learner.loop.drive import BatchSimulator, drive, labeller_of
 from prefmpc_learner.loop.make import make_loop
-from prefmpc_learner.loop.problem import split_generators
+from prefmpc_learner.loop.problem import Problem, split_generators
+from prefmpc_learner.loop.requests import IterationRecord
+from prefmpc_mpc.theta import Theta
 
 __all__ = ["failed_run", "run_seed"]
 
@@ -63,11 +67,14 @@ def run_seed(
     config: ExperimentConfig,
     seed: int,
     progress: Callable[[str], None] | None = None,
+    ceilings: Mapping[str, Theta] | None = None,
 ) -> dict[str, Any]:
     """Run every run of ``config`` and the best C^0 for one seed; evaluate on the test states.
 
     Returns ``{"strategies": {name: run}, "best_c0": {...}, "timing": {...}}`` (see the
     README schema); everything but ``"timing"`` is a deterministic function of (config, seed).
+    A run answered by a scored taste is also measured by it (`taste_measure`), with the
+    tastes' ``ceilings`` (by oracle) when given.
     """
     t_seed = time.perf_counter()
     from prefmpc_plant.model import plant_by_name
@@ -80,6 +87,8 @@ def run_seed(
     test_x0 = np.asarray(plant.sample_x0(g_test, config.n_test), dtype=float)
     simulator = BatchSimulator(plant, al.sizes.horizon)
     score = Scorer(plant, al.sizes.horizon, al.sizes.n_steps, problem.C, al.sizes.eps)
+    tastes = exact_tastes(config.oracles, plant, al, config.oracle_options)
+    taste_score = TasteScorer(plant, al.sizes.horizon, al.sizes.n_steps, tastes)
     caches: dict[tuple[str, float], dict] = {}
     runs: dict[str, dict[str, Any]] = {}
     timing: dict[str, Any] = {}
@@ -136,6 +145,10 @@ def run_seed(
                 "vs_full": None,
             },
         }
+        if run.oracle in tastes:
+            runs[run.name]["taste"] = run_taste_block(
+                taste_score, run.oracle, res.history, test_x0, config.n_curve
+            )
         timing[run.name] = time.perf_counter() - t0
         if progress is not None:
             progress(run.name)
@@ -160,6 +173,8 @@ def run_seed(
             "vs_full": None,
         },
     }
+    if tastes:
+        best_c0["tastes"] = best_c0_by_taste(taste_score, problem, eval_x0, test_x0, config.n_curve)
     timing[BEST_C0] = time.perf_counter() - t0
     if progress is not None:
         progress(BEST_C0)
@@ -176,9 +191,67 @@ def run_seed(
     }
     timing["total"] = time.perf_counter() - t_seed
     timing["loop"] = loop_s
-    return {
+    out = {
         "strategies": runs,
         "best_c0": best_c0,
         "fallbacks": simulator.fallbacks + score.fallbacks,
-        "timing": timing,
     }
+    if ceilings:
+        out["ceilings"] = {}
+        for oracle, theta in ceilings.items():
+            if oracle in tastes:
+                scores = taste_score(theta, test_x0, oracle)[oracle]
+                out["ceilings"][oracle] = {
+                    "test_mean": float(scores.mean()),
+                    "curve_mean": float(scores[: config.n_curve].mean()),
+                }
+    out["timing"] = timing
+    return out
+
+
+def run_taste_block(
+    scorer: TasteScorer,
+    oracle: str,
+    history: Sequence[IterationRecord],
+    test_x0: np.ndarray,
+    n_curve: int,
+) -> dict[str, Any]:
+    """A run by its own taste: the final MPC's and each label mark's mean score on the test
+    states, every theta^k's on the curve states (the test states' first ``n_curve``)."""
+    marks = {}
+    for mark in LABEL_MARKS:
+        entry = next((h for h in history if h.n_labels == mark), None)
+        if entry is not None and entry is not history[-1]:
+            marks[str(mark)] = float(scorer(entry.theta, test_x0, oracle)[oracle].mean())
+    final = scorer(history[-1].theta, test_x0, oracle)[oracle]
+    if history[-1].n_labels in LABEL_MARKS:
+        marks[str(history[-1].n_labels)] = float(final.mean())
+    curve = [float(scorer(h.theta, test_x0[:n_curve], oracle)[oracle].mean())
+             for h in history[:-1]]  # fmt: skip
+    return {
+        "final_test": float(final.mean()),
+        "marks": marks,
+        "curve": [*curve, float(final[:n_curve].mean())],
+    }
+
+
+def best_c0_by_taste(
+    scorer: TasteScorer, problem: Problem, eval_x0: np.ndarray, test_x0: np.ndarray, n_curve: int
+) -> dict[str, Any]:
+    """Per taste, the C^0 member of the best mean score on the evaluation states (ties to the
+    lower index), with its mean scores on the test and the curve states, and every member's
+    on the test states (their median: a typical random controller)."""
+    ids = list(problem.controllers)
+    on_eval = {c: scorer(problem.controllers[c], eval_x0) for c in ids}
+    on_test = {c: scorer(problem.controllers[c], test_x0) for c in ids}
+    out = {}
+    for oracle in scorer.tastes:
+        best = min(ids, key=lambda c: float(on_eval[c][oracle].mean()))  # the first minimum
+        out[oracle] = {
+            "controller_id": best,
+            "eval_mean": float(on_eval[best][oracle].mean()),
+            "test_mean": float(on_test[best][oracle].mean()),
+            "curve_mean": float(on_test[best][oracle][:n_curve].mean()),
+            "c0_test_means": {c: float(on_test[c][oracle].mean()) for c in ids},
+        }
+    return out

@@ -27,41 +27,17 @@ Documented choices:
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from prefmpc_learner.experiment.config import BEST_C0
+from prefmpc_learner.experiment.intervals import LABEL_MARKS, ci95
+from prefmpc_learner.experiment.taste_stats import summarize_tastes
 from prefmpc_learner.labellers.paper import preference_from_scores
 
-__all__ = ["LABEL_MARKS", "ci95", "compare_to_full", "summarize"]
-
-LABEL_MARKS = (10, 20, 40, 80)
-"""Label counts at which the runs' test settling is tabulated."""
-
-
-def ci95(values: Iterable[float | None]) -> dict[str, Any]:
-    """Mean and 95% CI half-width t_{0.975,n-1} s/sqrt(n) of the non-null ``values``.
-
-    Returns {"n", "mean", "ci95", "std", "min", "max"}; ``ci95`` and ``std`` are null for
-    n = 1, everything but n is null for n = 0.
-    """
-    v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
-    n = int(v.size)
-    if n == 0:
-        return {"n": 0, "mean": None, "ci95": None, "std": None, "min": None, "max": None}
-    out = {"n": n, "mean": float(v.mean()), "ci95": None, "std": None}
-    if n > 1:
-        from scipy.stats import t
-
-        s = float(v.std(ddof=1))
-        out["std"] = s
-        out["ci95"] = float(t.ppf(0.975, n - 1) * s / math.sqrt(n))
-    out["min"], out["max"] = float(v.min()), float(v.max())
-    return out
+__all__ = ["compare_to_full", "summarize"]
 
 
 def compare_to_full(
@@ -237,7 +213,9 @@ def summarize(doc: dict[str, Any]) -> dict[str, Any]:
             pairs = zip(seeds, full_t, strict=True)
             entry["full"] = _reached([_labels_to(block(s, n), t) for s, t in pairs])
         targets[n] = entry
+    tastes = summarize_tastes(doc)
     return {
+        **({"tastes": tastes} if tastes else {}),
         "controllers": controllers,
         "curves": curves,
         "at_labels": at_labels,

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 from tabulate import tabulate
 
-from prefmpc_learner.experiment.stats import LABEL_MARKS, ci95
+from prefmpc_learner.experiment.intervals import LABEL_MARKS, ci95
+from prefmpc_learner.experiment.taste_tables import taste_tables
 
 __all__ = ["fmt", "tables_markdown"]
 
@@ -195,6 +196,7 @@ def tables_markdown(doc: dict[str, Any]) -> str:
             rows.append(row)
         out += _table(["run", "oracle", "reached best C^0", "labels", "reached full", "labels"],
                       rows)  # fmt: skip
+    out += taste_tables(doc)
     out += _against_labels(doc, meta, n)
     fulls = [r for r in runs if meta[r]["strategy"] == "full"]
     group = lambda r: (meta[r]["recipe"], meta[r]["flip_prob"], meta[r].get("oracle"))  # noqa: E731

@@ -42,7 +42,7 @@ the test settling of the 40-label strategies and removed most slow intermediate 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -262,11 +262,14 @@ def search_theta(
     settings: SearchSettings,
     rng: np.random.Generator,
     incumbent: Theta | None = None,
+    anchors: Sequence[Theta] = (),
 ) -> SearchResult:
     """The theta of largest exact mean utility gain over ``theta`` among ``theta`` (gain 0),
-    the search's best checked candidates and ``incumbent`` whose runs the label model prefers
-    to the fit's with mean probability at least ``settings.preference`` (see the module
-    docstring), from the states of ``runs``."""
+    the search's best checked candidates, ``incumbent`` and ``anchors`` (thetas the person
+    had, the C^0 controllers: with them the published MPC is never one the label model likes
+    less than all of those) whose runs the label model prefers to the fit's with mean
+    probability at least ``settings.preference`` (see the module docstring), from the states
+    of ``runs``."""
     nx, nu = theta.Q.shape[0], theta.R.shape[0]
     plant, x0s = runs.plant, runs.x0s
     Q0, R0 = theta.Q, theta.R
@@ -283,8 +286,10 @@ def search_theta(
     order = [0, *[int(i) for i in np.argsort(-u_all[1:], kind="stable")[: settings.checked] + 1]]
     thetas = [theta if i == 0 else scaled_theta(theta, a_all[i], plant, settings.terminal)
               for i in order]  # fmt: skip
+    n_searched = len(thetas)
     if incumbent is not None:
         thetas.append(incumbent)
+    thetas += list(anchors)
     profiles = runs.profiles(thetas)
     per_state = [utility(model, prof) for prof in profiles]
     diff = np.stack(per_state) - per_state[0]  # log-odds of each run against the fit's
@@ -293,8 +298,15 @@ def search_theta(
     admissible[0] = 0.0
     pick = int(np.argmax(admissible))  # the first maximum: the fit on ties
     rivals = [j for j in range(len(thetas)) if j != pick]
-    runs.keep([thetas[0], thetas[pick]])
-    searched = pick < len(order)
+    runs.keep([thetas[0], thetas[pick], *anchors])
+    searched = pick < n_searched
+    kind = (
+        "fit"
+        if pick == 0
+        else "candidate"
+        if searched
+        else ("incumbent" if incumbent is not None and pick == n_searched else "anchor")
+    )
     return SearchResult(thetas[pick], tuple(thetas[j] for j in rivals),
                         np.concatenate([profiles[j] - profiles[pick] for j in rivals]
                                        or [profiles[pick][:0]]), {
@@ -304,7 +316,8 @@ def search_theta(
         "search_candidates": int(a_all.shape[0]),
         "search_pick": pick,
         "search_max_log_scale": float(np.abs(a_all[order[pick]]).max()) if searched else 0.0,
-        "search_kept_incumbent": not searched,
+        "search_kept_incumbent": kind == "incumbent",
+        **({"search_pick_kind": kind} if anchors else {}),
     })  # fmt: skip
 
 
@@ -314,15 +327,16 @@ def refine(
     runs: ExactRuns,
     rng: np.random.Generator,
     incumbent: Theta | None = None,
+    anchors: Sequence[Theta] = (),
 ) -> Candidate:
     """``candidate`` with the theta of ``config.search.policy``: the search's from the states of
-    ``runs`` (its report added to the fit's; ``incumbent`` the theta published last, if any)
-    for "search", unchanged for "fit"."""
+    ``runs`` (its report added to the fit's; ``incumbent`` the theta published last, if any;
+    ``anchors`` the thetas that compete besides) for "search", unchanged for "fit"."""
     if config.search.policy != "search":
         return candidate
     if candidate.label_model is None:
         raise ValueError("policy='search' needs a candidate with a label model")
     found = search_theta(candidate.theta, candidate.label_model, runs,
-                         SearchSettings.of(config), rng, incumbent)  # fmt: skip
+                         SearchSettings.of(config), rng, incumbent, anchors)  # fmt: skip
     return replace(candidate, theta=found.theta, rivals=found.rivals, decision=found.decision,
                    fit={**candidate.fit, **found.report})  # fmt: skip

@@ -23,7 +23,7 @@ from tabulate import tabulate
 
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.experiment.config import parse_seeds
-from prefmpc_learner.experiment.stats import ci95
+from prefmpc_learner.experiment.intervals import ci95
 from prefmpc_learner.experiment.tables import fmt
 from prefmpc_learner.fit.label_model import fit_label_model, views_of
 from prefmpc_learner.fit.prefmpc_fit import cv_folds, fit_prefmpc

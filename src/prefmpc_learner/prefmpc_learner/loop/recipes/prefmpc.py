@@ -38,8 +38,9 @@ class PrefmpcRecipe(Recipe):
                           rng=loop.posterior_rng, **extra)  # fmt: skip
         if cfg.search.policy == "search":
             incumbent = None if loop.current is None else loop.current.theta
+            anchors = tuple(problem.controllers.values()) if cfg.search.search_anchors else ()
             for _ in range(searches):
-                fit_k = refine(fit, cfg, loop.search_runs, loop.search_rng, incumbent)
+                fit_k = refine(fit, cfg, loop.search_runs, loop.search_rng, incumbent, anchors)
                 incumbent = fit_k.theta
             fit = replace(fit_k, fit={**fit_k.fit, "search_runs": searches})
         return {"fit": fit}
