@@ -15,9 +15,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PendingQuery.msg"
   "msg/PendingSet.msg"
   "msg/LearnerStatus.msg"
+  "msg/LearnerProgress.msg"
+  "msg/LabellerDescription.msg"
   "srv/Compare.srv"
   "srv/Answer.srv"
   "srv/ResetEpisode.srv"
+  "srv/Withdraw.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

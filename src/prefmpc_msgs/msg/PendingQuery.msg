@@ -6,3 +6,6 @@ prefmpc_msgs/Trajectory first          # trajectory shown first (left)
 prefmpc_msgs/Trajectory second         # trajectory shown second (right)
 uint32 pending_count                   # number of queries pending, this one included
 uint32 answered_count                  # number of queries answered so far in this run
+bool waiting                           # a Compare request of this node's session waits for it;
+                                       # false: replayed from the store after a restart, whoever
+                                       # asked it must ask again to get the answer
