@@ -20,8 +20,10 @@ MESSAGE_TYPES = (
     "PendingQuery",
     "PendingSet",
     "LearnerStatus",
+    "LearnerProgress",
+    "LabellerDescription",
 )
-SERVICE_TYPES = ("Compare", "Answer", "ResetEpisode")
+SERVICE_TYPES = ("Compare", "Answer", "ResetEpisode", "Withdraw")
 
 
 @contextmanager

@@ -14,12 +14,15 @@ CONTROL_TOPIC = "/mpc/control"
 THETA_TOPIC = "/mpc/theta"
 THETA_STATUS_TOPIC = "/mpc/theta_status"
 LEARNER_STATUS_TOPIC = "/learner/status"
+LEARNER_PROGRESS_TOPIC = "/learner/progress"
 PENDING_TOPIC = "/prefmpc/pending"
+LABELLER_TOPIC = "/prefmpc/labeller"
 CLOCK_TOPIC = "/clock"
 
 RESET_SERVICE = "/plant/reset"
 COMPARE_SERVICE = "/prefmpc/compare"
 ANSWER_SERVICE = "/prefmpc/answer"
+WITHDRAW_SERVICE = "/prefmpc/withdraw"
 
 SERVICE_EVENT_SUFFIX = "/_service_event"
 """Jazzy's service introspection publishes each request and response on <service> + this."""
@@ -30,7 +33,7 @@ def service_events(service: str) -> str:
     return service + SERVICE_EVENT_SUFFIX
 
 
-SERVICES = (RESET_SERVICE, COMPARE_SERVICE, ANSWER_SERVICE)
+SERVICES = (RESET_SERVICE, COMPARE_SERVICE, ANSWER_SERVICE, WITHDRAW_SERVICE)
 TOPICS = (
     STATE_TOPIC,
     EPISODE_TOPIC,
@@ -39,7 +42,9 @@ TOPICS = (
     THETA_TOPIC,
     THETA_STATUS_TOPIC,
     LEARNER_STATUS_TOPIC,
+    LEARNER_PROGRESS_TOPIC,
     PENDING_TOPIC,
+    LABELLER_TOPIC,
     CLOCK_TOPIC,
 )
 RECORDED_TOPICS = (*TOPICS, *(service_events(s) for s in SERVICES))

@@ -1,6 +1,6 @@
 """What the human node shares with its front ends (the web page, the terminal prompt): the state
-they show and the answers they send. Neither touches rclpy; the node drains the answers on its
-executor thread and settles each one's verdict."""
+they show and the answers and withdrawals they send. Neither touches rclpy; the node drains them
+on its executor thread and settles each one's verdict."""
 
 from __future__ import annotations
 
@@ -23,6 +23,21 @@ class InboxAnswer:
     comment: str
     source: str
     verdict: concurrent.futures.Future  # result: (accepted, reason)
+
+
+@dataclass
+class InboxWithdrawal:
+    """A withdrawal of an earlier answer from the page or the terminal, with the Future the
+    node settles with the learner's verdict."""
+
+    query_id: str
+    comment: str
+    source: str
+    verdict: concurrent.futures.Future  # result: (accepted, reason or the id asked again)
+
+
+InboxItem = InboxAnswer | InboxWithdrawal
+"""What a front end puts in the node's inbox."""
 
 
 class LabelView:

@@ -2,8 +2,10 @@
 
 `prefmpc label QUERY_ID first|second|tie|skip [--comment TEXT]` calls /prefmpc/answer and
 exits 0 when the answer was stored, 1 with the reason when it was refused, 2 when no human node
-answered within --timeout. `prefmpc label --list` prints the pending queries: the latest
-PendingSet on /prefmpc/pending (latched), which is the whole current set.
+answered within --timeout. `prefmpc label --withdraw QUERY_ID [--comment TEXT]` takes an answer
+back through /prefmpc/withdraw (the learner's), with the same exit codes. `prefmpc label --list`
+prints the pending queries and the answers that stand: the latest PendingSet on
+/prefmpc/pending (latched), which is the whole current set.
 """
 
 from __future__ import annotations
@@ -19,11 +21,16 @@ from rclpy.node import Node
 from prefmpc_common import names, qos
 from prefmpc_human.pending import CHOICES
 from prefmpc_msgs.msg import PendingSet
-from prefmpc_msgs.srv import Answer
+from prefmpc_msgs.srv import Answer, Withdraw
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--list", action="store_true", help="print the pending queries")
+    parser.add_argument(
+        "--list", action="store_true", help="print the pending queries and the standing answers"
+    )
+    parser.add_argument(
+        "--withdraw", metavar="QUERY_ID", help="take back the answer to QUERY_ID (asked again)"
+    )
     parser.add_argument("query_id", nargs="?", help="id of the query (see --list)")
     parser.add_argument("choice", nargs="?", choices=CHOICES, help="the preferred trajectory")
     parser.add_argument("--comment", default="", help="free text stored with the answer")
@@ -31,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    if not args.list and (args.query_id is None or args.choice is None):
-        print("prefmpc label: give QUERY_ID and a choice, or --list", file=sys.stderr)
+    if not (args.list or args.withdraw) and (args.query_id is None or args.choice is None):
+        print("prefmpc label: give QUERY_ID and a choice, --withdraw or --list", file=sys.stderr)
         return 2
     context = Context()
     rclpy.init(context=context)
@@ -40,11 +47,9 @@ def main(args: argparse.Namespace) -> int:
     node = Node("prefmpc_label", context=context)
     executor.add_node(node)
     try:
-        return (
-            list_pending(executor, node, args.timeout)
-            if args.list
-            else answer(executor, node, args)
-        )
+        if args.list:
+            return list_pending(executor, node, args.timeout)
+        return withdraw(executor, node, args) if args.withdraw else answer(executor, node, args)
     finally:
         executor.remove_node(node)
         node.destroy_node()
@@ -52,24 +57,45 @@ def main(args: argparse.Namespace) -> int:
         rclpy.shutdown(context=context)
 
 
+def call(executor: SingleThreadedExecutor, node: Node, kind, service: str, request, timeout):
+    """The reply of `service` to `request`, or None (said on stderr) when none came in time."""
+    client = node.create_client(kind, service)
+    if not client.wait_for_service(timeout_sec=timeout):
+        print(f"no node serves {service}", file=sys.stderr)
+        return None
+    future = client.call_async(request)
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    if not future.done():
+        print(f"no reply from {service} within {timeout} s", file=sys.stderr)
+        return None
+    return future.result()
+
+
 def answer(executor: SingleThreadedExecutor, node: Node, args: argparse.Namespace) -> int:
-    client = node.create_client(Answer, names.ANSWER_SERVICE)
-    if not client.wait_for_service(timeout_sec=args.timeout):
-        print(f"no human node serves {names.ANSWER_SERVICE}", file=sys.stderr)
-        return 2
     request = Answer.Request(
         query_id=args.query_id, choice=CHOICES.index(args.choice), comment=args.comment
     )
-    future = client.call_async(request)
-    executor.spin_until_future_complete(future, timeout_sec=args.timeout)
-    if not future.done():
-        print(f"no reply from {names.ANSWER_SERVICE} within {args.timeout} s", file=sys.stderr)
+    reply = call(executor, node, Answer, names.ANSWER_SERVICE, request, args.timeout)
+    if reply is None:
         return 2
-    reply = future.result()
     if not reply.accepted:
         print(f"refused: {reply.reason}", file=sys.stderr)
         return 1
     print(f"stored: {args.query_id} {args.choice}")
+    return 0
+
+
+def withdraw(executor: SingleThreadedExecutor, node: Node, args: argparse.Namespace) -> int:
+    request = Withdraw.Request(
+        query_id=args.withdraw, comment=args.comment, requested_by="human:cli"
+    )
+    reply = call(executor, node, Withdraw, names.WITHDRAW_SERVICE, request, args.timeout)
+    if reply is None:
+        return 2
+    if not reply.accepted:
+        print(f"refused: {reply.reason}", file=sys.stderr)
+        return 1
+    print(f"withdrawn: {args.withdraw}; its pair is asked again as {reply.requery_id}")
     return 0
 
 
@@ -91,4 +117,7 @@ def list_pending(executor: SingleThreadedExecutor, node: Node, timeout: float) -
     )
     for msg in latest.queries:
         print(f"{msg.query_id}\t{msg.first.controller} vs {msg.second.controller}")
+    if latest.answered_ids:
+        print(f"answers that stand (newest last; --withdraw takes one back): "
+              f"{' '.join(latest.answered_ids)}")  # fmt: skip
     return 0

@@ -8,7 +8,7 @@ import numpy as np
 
 from prefmpc_common.messages import duration_message, time_message
 from prefmpc_human.pending import CHOICES, Answer, Query
-from prefmpc_msgs.msg import PendingQuery, PendingSet
+from prefmpc_msgs.msg import LearnerProgress, ObjectiveParams, PendingQuery, PendingSet
 from prefmpc_msgs.msg import Trajectory as TrajectoryMsg
 from prefmpc_msgs.srv import Compare
 
@@ -35,29 +35,44 @@ def trajectory_from_record(record: dict[str, Any]) -> TrajectoryMsg:
     return TrajectoryMsg(**{name: record[name] for name in _FIELDS})
 
 
-def pending_message(query: Query, pending: int, answered: int) -> PendingQuery:
-    """One query of the pending set, with the set's counts."""
+def pending_message(query: Query, pending: int, answered: int, waiting: bool) -> PendingQuery:
+    """One query of the pending set, with the set's counts; `waiting`: a request of this
+    session waits for its answer."""
     msg = PendingQuery(
         query_id=query.query_id,
         first=trajectory_from_record(query.first),
         second=trajectory_from_record(query.second),
         pending_count=pending,
         answered_count=answered,
+        waiting=waiting,
     )
     msg.header.stamp = time_message(query.received)
     return msg
 
 
 def pending_set_message(
-    queries: list[Query], answered: int, skips: int, revision: int, stamp: float
+    queries: list[Query],
+    waiting: set[str],
+    answered_ids: list[str],
+    skips: int,
+    session: str,
+    revision: int,
+    stamp: float,
 ) -> PendingSet:
-    """The /prefmpc/pending message: every pending query (oldest first) and the counts."""
+    """The /prefmpc/pending message: every pending query (oldest first), which of them a
+    request waits for (`waiting`), the standing answers' ids, and the counts."""
+    answered = len(answered_ids)
     msg = PendingSet(
         revision=revision,
-        queries=[pending_message(query, len(queries), answered) for query in queries],
+        session=session,
+        queries=[
+            pending_message(query, len(queries), answered, query.query_id in waiting)
+            for query in queries
+        ],
         pending_count=len(queries),
         answered_count=answered,
         skip_count=skips,
+        answered_ids=answered_ids,
     )
     msg.header.stamp = time_message(stamp)
     return msg
@@ -78,8 +93,59 @@ def choice_name(choice: int) -> str:
 
 
 def plot_series(record: dict[str, Any], C: np.ndarray) -> dict[str, list]:
-    """Outputs y = C x (one list per output) and inputs u (one list per input) over steps."""
+    """Outputs y = C x (one list per output), their norm ||y||_2 and inputs u (one list per
+    input) over steps."""
     steps, nx, nu = record["steps"], record["nx"], record["nu"]
     x = np.asarray(record["x"], dtype=float).reshape(steps + 1, nx)
     u = np.asarray(record["u"], dtype=float).reshape(steps, nu)
-    return {"y": (x @ C.T).T.tolist(), "u": u.T.tolist()}
+    y = x @ C.T
+    return {"y": y.T.tolist(), "norm": np.linalg.norm(y, axis=1).tolist(), "u": u.T.tolist()}
+
+
+def theta_diagonals(msg: ObjectiveParams) -> dict[str, list[float]]:
+    """The diagonals of Q, R and P of a theta message (the page shows these)."""
+    nx, nu = int(msg.nx), int(msg.nu)
+    return {
+        name: np.asarray(values, dtype=float).reshape(n, n).diagonal().tolist()
+        for name, values, n in (("Q", msg.q, nx), ("R", msg.r, nu), ("P", msg.p, nx))
+    }
+
+
+def progress_state(msg: LearnerProgress, C: np.ndarray) -> dict[str, Any]:
+    """What the page shows of /learner/progress: the published theta, both closed loops from
+    the showcase state, the learner's label-only measure per iteration, the run's end."""
+
+    def loop(traj: TrajectoryMsg) -> dict[str, Any] | None:
+        if traj.steps == 0:
+            return None
+        record = trajectory_record(traj)
+        return {"controller": traj.controller, **plot_series(record, C)}
+
+    theta = msg.theta
+    well_formed = len(theta.q) == theta.nx**2 and len(theta.r) == theta.nu**2
+    published = None
+    if theta.version > 0 and well_formed and len(theta.p) == theta.nx**2:
+        published = {
+            "version": theta.version,
+            "iteration": theta.iteration,
+            "controller": theta.controller,
+            **theta_diagonals(theta),
+        }
+    return {
+        "strategy": msg.strategy,
+        "theta": published,
+        "showcase_state": msg.showcase_state,
+        "published": loop(msg.published),
+        "reference": loop(msg.reference),
+        "reference_rule": msg.reference_rule,
+        "measure": {
+            "name": msg.measure,
+            "caption": msg.measure_caption,
+            "iterations": list(msg.measure_iterations),
+            "values": [float(v) for v in msg.measure_values],
+            "counts": list(msg.measure_counts),
+        },
+        "withdrawn": list(msg.withdrawn),
+        "done": msg.done,
+        "summary_path": msg.summary_path,
+    }

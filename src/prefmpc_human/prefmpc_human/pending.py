@@ -1,10 +1,12 @@
 """The human node's durable record of queries and answers (JSON lines, fsync), without rclpy.
 
 Every event is one line: a query that arrived (with both trajectories, so a restarted node can
-show it again) or an answer. Replaying the log gives the pending set and the answered ones, so a
-restart of the human node or of the learner loses nothing and never asks an answered query again.
-A skip is logged too but answers nothing: the query leaves the pending set, and the learner may
-ask it again.
+show it again), an answer, or a withdrawal of an answer. Replaying the log gives the pending set,
+the answered ones and the withdrawn ones, so a restart of the human node or of the learner loses
+nothing and never asks an answered query again. A skip is logged too but answers nothing: the
+query leaves the pending set, and the learner may ask it again. A withdrawal is stored once the
+learner, which owns the labels, has taken it (`/prefmpc/withdraw`); the learner then asks the
+same pair again under a new query id, so every query id has at most one answer.
 """
 
 from __future__ import annotations
@@ -25,6 +27,10 @@ MAX_COMMENT = 1000  # characters of a comment
 
 class AnswerRejectedError(ValueError):
     """An answer that was not stored; the text is the reason given back to the person."""
+
+
+class WithdrawRejectedError(ValueError):
+    """A withdrawal that was not stored; the text is the reason given back to the person."""
 
 
 @dataclass
@@ -49,6 +55,17 @@ class Answer:
     latency: float = 0.0  # seconds from the query's arrival to the answer
 
 
+@dataclass
+class Withdrawal:
+    """An answer taken back (the learner took it; its pair is asked again as `requery_id`)."""
+
+    query_id: str
+    requested_by: str = "human"
+    comment: str = ""
+    requery_id: str = ""
+    withdrawn_at: float = field(default_factory=time.time)
+
+
 class PendingStore:
     """Pending and answered queries, replayed from and appended to `path` (one JSON per line)."""
 
@@ -56,7 +73,8 @@ class PendingStore:
         self.path = Path(path)
         self._log = DurableLog(self.path)
         self.pending: dict[str, Query] = {}
-        self.answered: dict[str, Answer] = {}
+        self.answered: dict[str, Answer] = {}  # standing answers, in the order they were given
+        self.withdrawn: dict[str, tuple[Answer, Withdrawal]] = {}  # taken back, with the answer
         self.skips = 0
         for record in self._log.load():
             self._apply(record)
@@ -80,6 +98,9 @@ class PendingStore:
         if query_id in self.answered:
             earlier = self.answered[query_id]
             raise AnswerRejectedError(f"already answered: {query_id!r} was {earlier.choice!r}")
+        if query_id in self.withdrawn:
+            again = self.withdrawn[query_id][1].requery_id or "a new id"
+            raise AnswerRejectedError(f"withdrawn: {query_id!r} is asked again as {again!r}")
         if query_id not in self.pending:
             raise AnswerRejectedError(f"unknown query id {query_id!r}")
         received = self.pending[query_id].received
@@ -90,6 +111,39 @@ class PendingStore:
         except DurableLogError as exc:
             raise AnswerRejectedError(f"not stored: {exc.strerror}; answer again") from exc
         return answer
+
+    def check_withdraw(self, query_id: str) -> Answer:
+        """The standing answer to `query_id`, or WithdrawRejectedError saying why it has none."""
+        if query_id in self.withdrawn:
+            again = self.withdrawn[query_id][1].requery_id
+            raise WithdrawRejectedError(
+                f"already withdrawn: {query_id!r}"
+                + (f" (asked again as {again!r})" if again else "")
+            )
+        if query_id in self.pending:
+            raise WithdrawRejectedError(f"not answered yet: {query_id!r} is pending")
+        if query_id not in self.answered:
+            raise WithdrawRejectedError(f"unknown query id {query_id!r}: no answer to withdraw")
+        return self.answered[query_id]
+
+    def withdraw(
+        self, query_id: str, requested_by: str, comment: str = "", requery_id: str = ""
+    ) -> Withdrawal:
+        """Store a withdrawal durably (after the learner took it); WithdrawRejectedError if the
+        answer is not standing or cannot be stored."""
+        self.check_withdraw(query_id)
+        if len(comment) > MAX_COMMENT:
+            raise WithdrawRejectedError(f"comment over {MAX_COMMENT} characters ({len(comment)})")
+        withdrawal = Withdrawal(query_id, requested_by, comment, requery_id)
+        try:
+            self._write({"event": "withdraw", **asdict(withdrawal)})
+        except DurableLogError as exc:
+            raise WithdrawRejectedError(f"not stored: {exc.strerror}") from exc
+        return withdrawal
+
+    def last_standing(self) -> str | None:
+        """The query id of the most recent answer that stands (the one "undo" takes back)."""
+        return next(reversed(self.answered), None)
 
     def _apply(self, record: dict[str, Any]) -> None:
         event = record.pop("event", None)
@@ -102,6 +156,11 @@ class PendingStore:
                 self.answered[answer.query_id] = answer
             else:
                 self.skips += 1
+        elif event == "withdraw":
+            withdrawal = Withdrawal(**record)
+            answer = self.answered.pop(withdrawal.query_id, None)
+            if answer is not None:
+                self.withdrawn[withdrawal.query_id] = (answer, withdrawal)
 
     def _write(self, record: dict[str, Any]) -> None:
         self._log.append(record)

@@ -5,12 +5,12 @@ some executors). Answers go to the node through `WebServer.answers`, a thread-sa
 node timer drains; the node's verdict comes back on a concurrent.futures.Future. The node hands
 the page's state over with `publish`, and every open page gets it at once by Server-Sent Events.
 
-Access (`Guard`, `post_answer`): bound to anything other than loopback, the page requires a
-token on every request (query parameter `token` or header `X-Prefmpc-Token`); bound to
-loopback without a token, it answers only requests whose Host is a loopback name (no DNS
-rebinding). An answer is taken only by POST, as JSON, from the page's own origin (Origin or
-Referer), at most `MAX_BODY` bytes, with exactly the fields the page sends. Every refusal is a
-JSON `{"accepted": false, "reason": ...}` with its HTTP status.
+Access (`Guard`, `post_answer`, `post_withdraw`): bound to anything other than loopback, the
+page requires a token on every request (query parameter `token` or header `X-Prefmpc-Token`);
+bound to loopback without a token, it answers only requests whose Host is a loopback name (no
+DNS rebinding). An answer or a withdrawal is taken only by POST, as JSON, from the page's own
+origin (Origin or Referer), at most `MAX_BODY` bytes, with exactly the fields the page sends.
+Every refusal is a JSON `{"accepted": false, "reason": ...}` with its HTTP status.
 """
 
 from __future__ import annotations
@@ -37,12 +37,14 @@ from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Stream
 from starlette.routing import Route
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from prefmpc_human.frontends import ANSWER_WAIT, InboxAnswer, LabelView
+from prefmpc_human.frontends import ANSWER_WAIT, InboxAnswer, InboxItem, InboxWithdrawal, LabelView
+from prefmpc_human.palette import palette
 from prefmpc_human.pending import CHOICES, MAX_COMMENT, MAX_QUERY_ID
 
 STATIC = Path(str(resources.files("prefmpc_human") / "static"))
 MAX_BODY = 4096  # bytes of an answer request
 ANSWER_FIELDS = {"query_id", "choice", "comment"}
+WITHDRAW_FIELDS = {"query_id", "comment"}
 TOKEN_PARAM, TOKEN_HEADER = "token", "x-prefmpc-token"
 TOKEN_FORM = re.compile(r"[A-Za-z0-9_-]{16,128}")
 MAX_CONNECTIONS = 64  # open connections (event streams included) the server accepts at once
@@ -144,7 +146,7 @@ def same_origin(request: Request) -> None:
         parts = urllib.parse.urlsplit(request.headers["referer"])
         origin = f"{parts.scheme}://{parts.netloc}"
     if origin is None:
-        raise RefusedError(403, "an answer needs an Origin (or Referer) header of the page")
+        raise RefusedError(403, "a request needs an Origin (or Referer) header of the page")
     if origin != own:
         raise RefusedError(403, f"cross-origin request refused (Origin {origin!r}, not {own!r})")
 
@@ -162,24 +164,38 @@ async def read_body(request: Request) -> bytes:
     return body
 
 
-def parse_answer(body: bytes) -> tuple[str, str, str]:
-    """query_id, choice, comment of an answer request, or RefusedError(400) with the reason."""
+def _parse_object(body: bytes, fields: set[str]) -> tuple[dict, str, str]:
+    """The JSON object of a request with only `fields`, its query_id and comment, or
+    RefusedError(400) with the reason."""
     try:
         data = json.loads(body)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RefusedError(400, f"the body is not JSON: {exc}") from None
     if not isinstance(data, dict):
         raise RefusedError(400, "the body must be a JSON object")
-    if unknown := sorted(set(data) - ANSWER_FIELDS):
+    if unknown := sorted(set(data) - fields):
         raise RefusedError(400, f"unknown fields {unknown}")
-    query_id, choice, comment = data.get("query_id"), data.get("choice"), data.get("comment", "")
+    query_id, comment = data.get("query_id"), data.get("comment", "")
     if not isinstance(query_id, str) or not 0 < len(query_id) <= MAX_QUERY_ID:
         raise RefusedError(400, f"query_id must be a string of 1-{MAX_QUERY_ID} characters")
-    if choice not in CHOICES:
-        raise RefusedError(400, f"choice must be one of {list(CHOICES)}")
     if not isinstance(comment, str) or len(comment) > MAX_COMMENT:
         raise RefusedError(400, f"comment must be a string of at most {MAX_COMMENT} characters")
+    return data, query_id, comment
+
+
+def parse_answer(body: bytes) -> tuple[str, str, str]:
+    """query_id, choice, comment of an answer request, or RefusedError(400) with the reason."""
+    data, query_id, comment = _parse_object(body, ANSWER_FIELDS)
+    choice = data.get("choice")
+    if choice not in CHOICES:
+        raise RefusedError(400, f"choice must be one of {list(CHOICES)}")
     return query_id, choice, comment
+
+
+def parse_withdrawal(body: bytes) -> tuple[str, str]:
+    """query_id, comment of a withdrawal request, or RefusedError(400) with the reason."""
+    _, query_id, comment = _parse_object(body, WITHDRAW_FIELDS)
+    return query_id, comment
 
 
 def plotly_js() -> Path:
@@ -187,11 +203,39 @@ def plotly_js() -> Path:
     return Path(str(resources.files("plotly") / "package_data" / "plotly.min.js"))
 
 
+async def read_json(request: Request, what: str) -> bytes:
+    """The body of a POST the page sent (`what`: "an answer", ...): same origin, JSON, within
+    MAX_BODY; else RefusedError."""
+    same_origin(request)
+    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if content_type != "application/json":
+        raise RefusedError(415, f"{what} must be sent as application/json")
+    return await read_body(request)
+
+
+async def verdict_of(answers: queue.SimpleQueue, item: InboxItem) -> tuple[bool, str]:
+    """Hand `item` to the node and return its verdict (or that none came in time)."""
+    answers.put(item)
+    try:
+        return await asyncio.wait_for(asyncio.wrap_future(item.verdict), ANSWER_WAIT)
+    except TimeoutError:
+        return False, f"the node did not decide within {ANSWER_WAIT} s"
+
+
 def make_app(state: LabelView, answers: queue.SimpleQueue, token: str | None = None) -> ASGIApp:
-    """The page, plotly.js, the state as JSON, its live stream, and the answer endpoint, behind
-    the Guard (`token`: required on every request; None: loopback Host only)."""
+    """The page, plotly.js, the state as JSON, its live stream, and the answer and withdrawal
+    endpoints, behind the Guard (`token`: required on every request; None: loopback Host
+    only)."""
     token_query = "" if token is None else f"?{TOKEN_PARAM}={urllib.parse.quote(token)}"
-    page = (STATIC / "index.html").read_text().replace("{{token_query}}", html.escape(token_query))
+    colours = palette()
+    fills = {
+        "token_query": html.escape(token_query),
+        "palette": json.dumps(colours),
+        **{role: str(colours[role]) for role in ("focus", "text", "withdrawn", "background")},
+    }
+    page = (STATIC / "index.html").read_text()
+    for name, value in fills.items():
+        page = page.replace(f"{{{{{name}}}}}", value)
 
     async def index(request: Request) -> HTMLResponse:
         return HTMLResponse(page)
@@ -216,20 +260,27 @@ def make_app(state: LabelView, answers: queue.SimpleQueue, token: str | None = N
 
     async def post_answer(request: Request) -> JSONResponse:
         try:
-            same_origin(request)
-            content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
-            if content_type != "application/json":
-                raise RefusedError(415, "an answer must be sent as application/json")
-            query_id, choice, comment = parse_answer(await read_body(request))
+            query_id, choice, comment = parse_answer(await read_json(request, "an answer"))
         except RefusedError as refusal:
             return refusal.response()
         verdict: concurrent.futures.Future = concurrent.futures.Future()
-        answers.put(InboxAnswer(query_id, choice, comment, "human:web", verdict))
-        try:
-            accepted, reason = await asyncio.wait_for(asyncio.wrap_future(verdict), ANSWER_WAIT)
-        except TimeoutError:
-            accepted, reason = False, f"the node did not take the answer within {ANSWER_WAIT} s"
+        item = InboxAnswer(query_id, choice, comment, "human:web", verdict)
+        accepted, reason = await verdict_of(answers, item)
         return JSONResponse({"accepted": accepted, "reason": reason})
+
+    async def post_withdraw(request: Request) -> JSONResponse:
+        """Take back an answer: the node asks the learner, which owns the labels; the reply
+        says whether it took it, and the id its pair is asked again as."""
+        try:
+            query_id, comment = parse_withdrawal(await read_json(request, "a withdrawal"))
+        except RefusedError as refusal:
+            return refusal.response()
+        verdict: concurrent.futures.Future = concurrent.futures.Future()
+        item = InboxWithdrawal(query_id, comment, "human:web", verdict)
+        accepted, detail = await verdict_of(answers, item)
+        if accepted:
+            return JSONResponse({"accepted": True, "reason": "", "requery_id": detail})
+        return JSONResponse({"accepted": False, "reason": detail})
 
     app = Starlette(
         routes=[
@@ -239,6 +290,7 @@ def make_app(state: LabelView, answers: queue.SimpleQueue, token: str | None = N
             Route("/api/state", get_state),
             Route("/api/events", events),
             Route("/api/answer", post_answer, methods=["POST"]),
+            Route("/api/withdraw", post_withdraw, methods=["POST"]),
         ]
     )
     return Guard(app, token)

@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from prefmpc_common import names
 from prefmpc_human.human_node import HumanNode
 from prefmpc_msgs.msg import Trajectory
-from prefmpc_msgs.srv import Answer, Compare
+from prefmpc_msgs.srv import Answer, Compare, Withdraw
 from prefmpc_plant.model import DEFAULT_PLANT, make_plant
 
 PLANT = make_plant(DEFAULT_PLANT, 0.0)
@@ -52,12 +52,24 @@ def human_node(context, store: Path, web: bool = False, **params) -> HumanNode:
 
 
 class Learner(Node):
-    """A stand-in learner: asks /prefmpc/compare and answers /prefmpc/answer like a person."""
+    """A stand-in learner: asks /prefmpc/compare, answers /prefmpc/answer like a person, and
+    serves /prefmpc/withdraw, taking every withdrawal (or refusing with `refusal`)."""
 
     def __init__(self, context) -> None:
         super().__init__("stand_in_learner", context=context)
         self.compare = self.create_client(Compare, names.COMPARE_SERVICE)
         self.answer = self.create_client(Answer, names.ANSWER_SERVICE)
+        self.withdraw = self.create_client(Withdraw, names.WITHDRAW_SERVICE)
+        self.create_service(Withdraw, names.WITHDRAW_SERVICE, self.on_withdraw)
+        self.withdrawals: list[Withdraw.Request] = []
+        self.refusal = ""
+
+    def on_withdraw(self, request: Withdraw.Request, response: Withdraw.Response):
+        self.withdrawals.append(request)
+        response.accepted = not self.refusal
+        response.reason = self.refusal
+        response.requery_id = "" if self.refusal else f"{request.query_id}/r1"
+        return response
 
     def ask(self, query_id: str, seed: int = 1):
         return self.compare.call_async(compare_request(query_id, seed))

@@ -3,6 +3,7 @@ learner, bad answers are refused with the reason, and restarts lose and repeat n
 
 from __future__ import annotations
 
+import concurrent.futures
 import time
 
 import pytest
@@ -10,7 +11,8 @@ from rclpy.node import Node
 
 from human_helpers import Learner, compare_request, human_node
 from prefmpc_common import names, qos
-from prefmpc_msgs.msg import PendingSet
+from prefmpc_human.frontends import InboxWithdrawal
+from prefmpc_msgs.msg import LabellerDescription, LearnerProgress, LearnerStatus, PendingSet
 from prefmpc_msgs.srv import Answer, Compare
 from ros_helpers import spin_until
 
@@ -173,3 +175,140 @@ def test_a_late_subscriber_gets_the_current_pending_set_only(executor, graph_nod
         assert _result(executor, learner.reply(query.query_id, Answer.Request.TIE)).accepted
     done = _late_subscriber(executor, ros_context)
     assert (list(done.queries), done.pending_count, done.answered_count) == ([], 0, 3)
+
+
+def _withdraw_from_page(executor, human, query_id: str) -> tuple[bool, str]:
+    """A withdrawal as the page and the terminal send it (through the node's inbox)."""
+    verdict: concurrent.futures.Future = concurrent.futures.Future()
+    human.inbox.put(InboxWithdrawal(query_id, "oops", "human:web", verdict))
+    spin_until(executor, verdict.done)
+    return verdict.result()
+
+
+def test_a_withdrawal_goes_to_the_learner_and_is_stored_once_it_took_it(executor, graph_nodes):
+    human, learner = graph_nodes
+    spin_until(executor, learner.withdraw.service_is_ready)
+    spin_until(executor, human.withdraw_client.service_is_ready)
+    future = learner.ask("q")
+    spin_until(executor, lambda: "q" in human.store.pending)
+    assert _result(executor, learner.reply("q", Answer.Request.FIRST)).accepted
+    spin_until(executor, future.done)
+    assert human.page.get()["last_answer"] == "q"
+
+    learner.refusal = "too late: the learner has fitted for the last time"
+    assert _withdraw_from_page(executor, human, "q") == (False, learner.refusal)
+    assert list(human.store.answered) == ["q"]  # refused by the learner: nothing stored
+
+    learner.refusal = ""
+    assert _withdraw_from_page(executor, human, "q") == (True, "q/r1")
+    [_, second] = learner.withdrawals
+    assert (second.query_id, second.comment, second.requested_by) == ("q", "oops", "human:web")
+    assert human.store.answered == {}
+    assert human.store.withdrawn["q"][1].requery_id == "q/r1"
+    state = human.page.get()
+    assert state["last_answer"] is None
+    assert [(a["query_id"], a["withdrawn"], a["requery_id"]) for a in state["answered"]] == [
+        ("q", True, "q/r1")
+    ]
+    # refused by this node, the learner is not asked: already withdrawn, never answered
+    assert _withdraw_from_page(executor, human, "q") == (
+        False,
+        "already withdrawn: 'q' (asked again as 'q/r1')",
+    )
+    assert _withdraw_from_page(executor, human, "never")[1].startswith("unknown query id")
+    assert len(learner.withdrawals) == 2
+    # the old id is not asked again: the learner asks the pair as q/r1
+    stale = _result(executor, learner.ask("q"))
+    assert stale.preferred == Compare.Response.SKIPPED
+    assert "ask 'q/r1' instead" in stale.comment
+
+
+def test_a_withdrawal_the_learner_lists_is_stored_here_too(executor, graph_nodes):
+    """One made with `prefmpc label --withdraw`, or while this node was down."""
+    human, learner = graph_nodes
+    future = learner.ask("q")
+    spin_until(executor, lambda: "q" in human.store.pending)
+    assert _result(executor, learner.reply("q", Answer.Request.SECOND)).accepted
+    spin_until(executor, future.done)
+    progress = learner.create_publisher(
+        LearnerProgress, names.LEARNER_PROGRESS_TOPIC, qos.LATCHED_QOS
+    )
+    progress.publish(LearnerProgress(withdrawn=["q", "unknown-here"], done=False))
+    spin_until(executor, lambda: "q" in human.store.withdrawn)
+    assert human.store.withdrawn["q"][1].requested_by == "learner"
+    assert human.page.get()["progress"]["withdrawn"] == ["q", "unknown-here"]
+
+
+def test_the_pending_set_names_the_session_and_the_queries_a_request_waits_for(
+    executor, ros_context, tmp_path
+):
+    """What the learner watches instead of a timer: a restarted node has a new session, and
+    the queries it replayed from its store have no request waiting."""
+    store = tmp_path / "q.jsonl"
+    human, learner = human_node(ros_context, store), Learner(ros_context)
+    seen: list[PendingSet] = []
+    learner.create_subscription(PendingSet, names.PENDING_TOPIC, seen.append, qos.PENDING_QOS)
+    for node in (human, learner):
+        executor.add_node(node)
+    spin_until(executor, learner.compare.service_is_ready)
+    learner.ask("a")
+    spin_until(executor, lambda: seen and seen[-1].pending_count == 1)
+    first = seen[-1]
+    assert (first.session, [q.waiting for q in first.queries]) == (human.session, [True])
+
+    executor.remove_node(human)
+    human.destroy_node()
+    human = human_node(ros_context, store)
+    executor.add_node(human)
+    spin_until(executor, lambda: seen[-1].session == human.session)
+    assert human.session != first.session
+    assert [(q.query_id, q.waiting) for q in seen[-1].queries] == [("a", False)]
+    again = learner.ask("a")  # the learner sends it again: now a request waits
+    spin_until(executor, lambda: seen[-1].queries and seen[-1].queries[0].waiting)
+    assert _result(executor, learner.reply("a", Answer.Request.FIRST)).accepted
+    assert _result(executor, again).preferred == Compare.Response.PREFER_FIRST
+    assert list(seen[-1].answered_ids) == ["a"]
+
+
+def test_the_status_says_no_evaluation_before_the_first(executor, graph_nodes):
+    human, learner = graph_nodes
+    status = learner.create_publisher(LearnerStatus, names.LEARNER_STATUS_TOPIC, qos.LATCHED_QOS)
+    status.publish(LearnerStatus(state=LearnerStatus.STATE_QUERYING, iterations=20))
+    spin_until(executor, lambda: human.status is not None)
+    assert (human.status["eval_mean"], human.status["eval_max"]) == (None, None)
+    status.publish(
+        LearnerStatus(
+            state=LearnerStatus.STATE_TRAINING,
+            eval_settling_times=[4.0, 6.0],
+            eval_mean_settling_time=5.0,
+            eval_max_settling_time=6.0,
+        )
+    )
+    spin_until(executor, lambda: human.status["eval_mean"] == 5.0)
+    assert (human.status["eval_max"], human.status["eval_states"]) == (6.0, 2)
+
+
+def test_the_page_gets_the_labellers_band_and_the_node_publishes_its_description(
+    executor, ros_context, tmp_path
+):
+    seen: list[LabellerDescription] = []
+    listener = Node("listener", context=ros_context)
+    listener.create_subscription(
+        LabellerDescription, names.LABELLER_TOPIC, seen.append, qos.LATCHED_QOS
+    )
+    executor.add_node(listener)
+    human = human_node(ros_context, tmp_path / "a.jsonl", eps=0.1)
+    executor.add_node(human)
+    spin_until(executor, lambda: seen)
+    assert (seen[0].name, seen[0].band_kind, seen[0].band_eps) == ("human", "norm", 0.1)
+    assert "||y||_2 <= 0.1" in seen[0].band_caption
+    assert human.page.get()["labeller"]["band"] == {
+        "kind": "norm",
+        "eps": 0.1,
+        "caption": seen[0].band_caption,
+    }
+    bare = human_node(ros_context, tmp_path / "b.jsonl", guide="none")
+    try:
+        assert bare.page.get()["labeller"]["band"] is None
+    finally:
+        bare.destroy_node()

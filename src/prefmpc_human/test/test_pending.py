@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from prefmpc_human.pending import AnswerRejectedError, PendingStore, Query
+from prefmpc_human.pending import AnswerRejectedError, PendingStore, Query, WithdrawRejectedError
 
 
 def _query(query_id: str) -> Query:
@@ -85,3 +85,53 @@ def test_each_event_is_one_json_line_and_a_damaged_last_line_is_skipped(tmp_path
     with pytest.warns(UserWarning, match="damaged"):
         again = PendingStore(path)
     assert list(again.answered) == ["a"]
+
+
+def test_a_withdrawal_takes_back_a_standing_answer_durably(tmp_path):
+    path = tmp_path / "q.jsonl"
+    store = PendingStore(path)
+    for query_id in ("a", "b"):
+        store.add(_query(query_id))
+    store.answer("a", "first")
+    store.answer("b", "second")
+    assert store.last_standing() == "b"
+    withdrawal = store.withdraw("b", "human:web", "misclick", "b/r1")
+    assert (withdrawal.requested_by, withdrawal.comment, withdrawal.requery_id) == (
+        "human:web",
+        "misclick",
+        "b/r1",
+    )
+    assert list(store.answered) == ["a"]
+    assert store.last_standing() == "a"
+    answer, stored = store.withdrawn["b"]
+    assert (answer.choice, stored.requery_id) == ("second", "b/r1")
+    again = PendingStore(path)  # replayed from the file
+    assert list(again.answered) == ["a"]
+    assert again.withdrawn["b"][1].comment == "misclick"
+    with pytest.raises(AnswerRejectedError, match="withdrawn: 'b' is asked again as 'b/r1'"):
+        again.answer("b", "first")
+
+
+@pytest.mark.parametrize(
+    ("query_id", "reason"),
+    [
+        ("nope", "unknown query id 'nope': no answer to withdraw"),
+        ("p", "not answered yet: 'p' is pending"),
+        ("w", "already withdrawn: 'w' (asked again as 'w/r1')"),
+        ("s", "unknown query id 's'"),  # a skip answers nothing
+    ],
+)
+def test_a_withdrawal_without_a_standing_answer_is_refused_with_the_reason(
+    tmp_path, query_id, reason
+):
+    store = PendingStore(tmp_path / "q.jsonl")
+    for qid in ("p", "w", "s"):
+        store.add(_query(qid))
+    store.answer("w", "tie")
+    store.withdraw("w", "human:web", requery_id="w/r1")
+    store.answer("s", "skip")
+    lines = (tmp_path / "q.jsonl").read_text().count("\n")
+    with pytest.raises(WithdrawRejectedError) as refused:
+        store.withdraw(query_id, "human:web")
+    assert str(refused.value).startswith(reason)
+    assert (tmp_path / "q.jsonl").read_text().count("\n") == lines  # nothing written

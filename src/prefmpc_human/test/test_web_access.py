@@ -13,7 +13,7 @@ import urllib.parse
 import pytest
 
 from human_helpers import human_node
-from prefmpc_human.frontends import LabelView
+from prefmpc_human.frontends import InboxWithdrawal, LabelView
 from prefmpc_human.web import (
     MAX_BODY,
     MAX_COMMENT,
@@ -148,7 +148,7 @@ OVERSIZE = {"query_id": "q1", "choice": "first", "comment": "x" * MAX_BODY}
 REFUSALS = {
     "GET": ("GET", None, {}, 405, None),
     "PUT": ("PUT", GOOD, {}, 405, None),
-    "no Origin": ("POST", GOOD, {"Origin": None}, 403, "an answer needs an Origin"),
+    "no Origin": ("POST", GOOD, {"Origin": None}, 403, "a request needs an Origin"),
     "other Origin": ("POST", GOOD, {"Origin": "http://evil.example"}, 403, "cross-origin"),
     "other Referer": (
         "POST", GOOD, {"Origin": None, "Referer": "http://evil.example/x"}, 403, "cross-origin"
@@ -240,3 +240,26 @@ def test_the_node_on_all_interfaces_makes_a_token_and_requires_it(ros_context, t
         connection.close()
     finally:
         node.destroy_node()
+
+
+WITHDRAWAL = {"query_id": "q1", "comment": "misclick"}
+WITHDRAW_REFUSALS = {
+    "other Origin": (WITHDRAWAL, {"Origin": "http://evil.example"}, 403, "cross-origin"),
+    "text/plain": (WITHDRAWAL, {"Content-Type": "text/plain"}, 415, "a withdrawal must be sent"),
+    "a choice": ({**WITHDRAWAL, "choice": "first"}, {}, 400, "unknown fields ['choice']"),
+    "no query_id": ({"comment": "x"}, {}, 400, "query_id must be a string"),
+    "long comment": ({"query_id": "q1", "comment": "c" * (MAX_COMMENT + 1)}, {}, 400, "comment"),
+}
+
+
+@pytest.mark.parametrize("case", WITHDRAW_REFUSALS, ids=list(WITHDRAW_REFUSALS))
+def test_a_bad_withdrawal_request_is_refused_with_its_reason_and_a_good_one_taken(local_page, case):
+    data, headers, status, reason = WITHDRAW_REFUSALS[case]
+    got, _, body = local_page.answer(data, headers, path="/api/withdraw")
+    assert (got, _reason(body)[: len(reason)]) == (status, reason)
+    assert local_page.taken == []
+    status, _, body = local_page.answer(WITHDRAWAL, path="/api/withdraw")
+    assert (status, json.loads(body)) == (200, {"accepted": True, "reason": "", "requery_id": ""})
+    [taken] = local_page.taken
+    assert isinstance(taken, InboxWithdrawal)
+    assert (taken.query_id, taken.comment, taken.source) == ("q1", "misclick", "human:web")

@@ -1,5 +1,8 @@
 """End to end in a real headless Chromium: the page shows both plots, a click and a key answer
-the learner's pending Compare requests, and the page updates live (no reload)."""
+the learner's pending Compare requests, and the page updates live (no reload); an answer is
+taken back with the undo button, its key or the history; every control is reached by the
+keyboard with a visible focus; the layout holds at 1024 px; the panel shows what the answers
+bought and, at the end, where the run is."""
 
 from __future__ import annotations
 
@@ -7,15 +10,21 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
+from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support import expected_conditions as ec
 from selenium.webdriver.support.ui import WebDriverWait
 
-from human_helpers import Learner, Spinner, human_node
-from prefmpc_msgs.srv import Compare
+from human_helpers import NU, NX, Learner, Spinner, human_node, trajectory
+from prefmpc_common import names, qos
+from prefmpc_human.palette import NORM, SERIES
+from prefmpc_msgs.msg import LearnerProgress, ObjectiveParams
+from prefmpc_msgs.srv import Answer, Compare
 from ros_helpers import spin_until
 
 ARTIFACTS = Path(__file__).resolve().parents[3] / "artifacts"
@@ -123,3 +132,158 @@ def test_with_a_token_the_page_works_and_without_it_shows_nothing(
         Compare.Response.PREFER_FIRST,
         "human:web",
     )
+
+
+@pytest.fixture
+def page(executor, ros_context, tmp_path, browser):
+    """A human node with its page, a stand-in learner with two queries answered and one
+    pending, and the browser on the page."""
+    human = human_node(ros_context, tmp_path / "q.jsonl", web=True, recording="/runs/r1/bag")
+    learner = Learner(ros_context)
+    executor.add_node(human)
+    executor.add_node(learner)
+    spin_until(executor, learner.compare.service_is_ready)
+    spin_until(executor, human.withdraw_client.service_is_ready)
+    for seed, (qid, choice) in enumerate(
+        (("a1", Answer.Request.FIRST), ("a2", Answer.Request.TIE))
+    ):
+        asked = learner.ask(qid, seed=seed + 1)
+        spin_until(executor, lambda qid=qid: qid in human.store.pending)
+        spin_until(executor, learner.reply(qid, choice).done)
+        spin_until(executor, asked.done)
+    pending = learner.ask("p3", seed=3)
+    spin_until(executor, lambda: "p3" in human.store.pending)
+    with Spinner(executor):
+        browser.get(human.url)
+        WebDriverWait(browser, 20).until(
+            ec.text_to_be_present_in_element((By.ID, "query-id"), "p3")
+        )
+        yield human, learner, browser, pending
+
+
+def test_undo_and_withdraw_from_the_history_reach_the_learner(page):
+    human, learner, browser, _ = page
+    wait = WebDriverWait(browser, 20)
+    undo = browser.find_element(By.ID, "undo")
+    assert undo.is_enabled()
+    assert "a2" in undo.get_attribute("title")  # the last answer
+    undo.click()
+    wait.until(ec.text_to_be_present_in_element((By.ID, "notice"), "Withdrawn: a2"))
+    assert "asks that pair again as a2/r1" in browser.find_element(By.ID, "notice").text
+    assert [r.query_id for r in learner.withdrawals] == ["a2"]
+    assert learner.withdrawals[0].requested_by == "human:web"
+    wait.until(lambda b: "withdrawn" in b.find_element(By.CSS_SELECTOR, "#answered tr").text)
+    rows = browser.find_elements(By.CSS_SELECTOR, "#answered tr.answer")
+    assert rows[0].get_attribute("class") == "answer withdrawn"  # a2, newest first
+    assert "asked again as a2/r1" in rows[0].text
+    # any answer of the run, from its row; the key u takes the last one that stands
+    learner.refusal = "too late: the learner has fitted for the last time"
+    browser.find_element(By.CSS_SELECTOR, "#answered tr.answer button").click()
+    wait.until(ec.text_to_be_present_in_element((By.ID, "reason"), "too late"))
+    assert list(human.store.answered) == ["a1"]  # refused: it stands
+    learner.refusal = ""
+    browser.find_element(By.TAG_NAME, "body").send_keys("u")
+    wait.until(ec.text_to_be_present_in_element((By.ID, "notice"), "Withdrawn: a1"))
+    assert [r.query_id for r in learner.withdrawals] == ["a2", "a1", "a1"]
+    assert human.store.answered == {}
+    wait.until(lambda b: not b.find_element(By.ID, "undo").is_enabled())
+
+
+def _focus_ring(browser) -> tuple[str, float]:
+    style = browser.execute_script(
+        "const s = getComputedStyle(document.activeElement);"
+        "return [s.outlineStyle, parseFloat(s.outlineWidth)];"
+    )
+    return style[0], style[1]
+
+
+def test_every_control_is_reached_by_the_keyboard_and_shows_its_focus(page):
+    _, _, browser, _ = page
+    controls = browser.execute_script(
+        "return [...document.querySelectorAll('button, input')]"
+        ".filter((e) => !e.disabled && e.offsetParent !== null).map((e) => e.id);"
+    )
+    assert {"answer-first", "answer-second", "answer-tie", "answer-skip", "comment", "undo",
+            "withdraw-0", "withdraw-1"} <= set(controls)  # fmt: skip
+    body = browser.find_element(By.TAG_NAME, "body")
+    reached = []
+    for _ in range(3 * len(controls)):
+        ActionChains(browser).send_keys(Keys.TAB).perform()
+        focused = browser.execute_script("return document.activeElement.id")
+        if focused in controls and focused not in reached:
+            reached.append(focused)
+            outline, width = _focus_ring(browser)
+            assert outline != "none", f"{focused}: no visible focus"
+            assert width >= 2.0, f"{focused}: a focus ring of {width} px"
+    assert set(reached) == set(controls)
+    body.click()
+
+
+def test_the_page_works_at_1024_px_wide(page):
+    _, _, browser, _ = page
+    browser.set_window_size(1024, 768)
+    WebDriverWait(browser, 10).until(lambda b: b.execute_script("return window.innerWidth") <= 1024)
+    time.sleep(0.5)  # plotly's resize
+    sizes = browser.execute_script(
+        "const r = (id) => document.getElementById(id).getBoundingClientRect();"
+        "return {scroll: document.documentElement.scrollWidth,"
+        " client: document.documentElement.clientWidth,"
+        " left: r('first-y').right, right: r('second-y').left,"
+        " buttons: Math.max(...[...document.querySelectorAll('#query button, #comment')]"
+        "   .map((e) => e.getBoundingClientRect().right))};"
+    )
+    assert sizes["scroll"] <= sizes["client"], "the page scrolls sideways at 1024 px"
+    assert sizes["left"] <= sizes["right"], "the two sides overlap"
+    assert sizes["buttons"] <= sizes["client"]
+    ARTIFACTS.mkdir(exist_ok=True)
+    assert browser.save_screenshot(str(ARTIFACTS / "human_page_1024.png"))
+
+
+def test_the_band_is_the_labellers_and_the_lines_are_the_palettes(page):
+    _, _, browser, _ = page
+    caption = browser.find_element(By.ID, "band-caption").text
+    assert "||y||_2 <= 0.05" in caption
+    strokes = browser.execute_script(
+        "return [...document.querySelectorAll('#first-y path.js-line')]"
+        ".map((p) => getComputedStyle(p).stroke);"
+    )
+    drawn = {tuple(int(v) for v in s[s.index("(") + 1 : -1].split(",")) for s in strokes}
+    expected = {tuple(int(c[i : i + 2], 16) for i in (1, 3, 5)) for c in (*SERIES[:3], NORM)}
+    assert drawn == expected  # the colours test_palette checks are the ones drawn
+
+
+def test_what_the_answers_bought_and_the_end_of_the_run(page):
+    _, learner, browser, _ = page
+    wait = WebDriverWait(browser, 20)
+    assert "No controller learned yet" in browser.find_element(By.ID, "bought-text").text
+    progress = learner.create_publisher(
+        LearnerProgress, names.LEARNER_PROGRESS_TOPIC, qos.LATCHED_QOS
+    )
+    theta = ObjectiveParams(
+        version=7, nx=NX, nu=NU, q=np.eye(NX).ravel().tolist(), r=(2 * np.eye(NU)).ravel().tolist(),
+        p=np.eye(NX).ravel().tolist(), iteration=2, controller="pool/k2/fit",
+    )  # fmt: skip
+    msg = LearnerProgress(
+        strategy="pool", theta=theta, showcase_state="e0",
+        published=trajectory(5, "pool/k2/fit"), reference=trajectory(6, "c3"),
+        reference_rule="Best of C^0: most wins.", measure="agreement",
+        measure_caption="answers predicted", measure_iterations=[1, 2],
+        measure_values=[0.5, 0.75], measure_counts=[1, 2],
+    )  # fmt: skip
+    progress.publish(msg)
+    wait.until(ec.text_to_be_present_in_element((By.ID, "bought-text"), "pool/k2/fit"))
+    for plot in ("published-y", "reference-y", "measure"):
+        wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, f"#{plot} .main-svg")))
+    assert browser.find_element(By.ID, "reference-name").text == "c3"
+    assert not browser.find_element(By.ID, "final").is_displayed()
+    msg.done, msg.summary_path = True, "/runs/r1/summary.json"
+    progress.publish(msg)
+    wait.until(ec.visibility_of_element_located((By.ID, "final")))
+    final = browser.find_element(By.ID, "final").text
+    assert "pool/k2/fit (theta v7)" in final
+    assert "R = diag(2.00, 2.00)" in final
+    assert "/runs/r1/summary.json" in final
+    assert "prefmpc replay /runs/r1/bag" in final
+    assert not browser.find_element(By.ID, "undo").is_enabled()  # the run is over
+    ARTIFACTS.mkdir(exist_ok=True)
+    assert browser.save_screenshot(str(ARTIFACTS / "human_page_done.png"))
