@@ -1,11 +1,17 @@
-"""Benchmark of the human node: a label's answer -> the next query ready for the person.
+"""Benchmarks of the human labeller: what a person waits for between two queries.
 
-Run ``python bench/bench_human.py [--queries N]`` with a private ROS_DOMAIN_ID. The human node
-runs in its own process, as `prefmpc run --labeler human` starts it; in this process a stand-in
-learner asks the next query as soon as a label arrives, and a scripted person answers each query
-on /prefmpc/answer the moment it appears on /prefmpc/pending. The figure is the time from
-sending an answer to receiving the PendingSet with the next query: answer stored (fsync),
-Compare response, next Compare request, query stored (fsync), published. Target: median <= 0.3 s.
+`bench_page` (``make bench``, section ``human``): a whole `prefmpc run --labeler human` at the
+default sizes (|D^0| = 20, 20 iterations: 40 answers) in one process, the human node in its
+own, answered in headless Chromium by clicks on the page. The figure is the time from a click on
+an answer to the next query drawn on the page (the page's own clock: `window.prefmpcTimings`),
+p50 and p95 over the run; beside it, from the same run, the learner's part of that time: each
+answer stored -> the next query received by the human node (the human node's store), which is
+the AL iteration time (fit, evaluation episodes, selection) for the answers that end a round.
+
+`run` (``python bench/bench_human.py [--queries N]``, a private ROS_DOMAIN_ID): the human node
+alone, with a stand-in learner asking the next query as soon as a label arrives and a scripted
+person answering on /prefmpc/answer the moment it appears on /prefmpc/pending: answer stored
+(fsync), Compare response, next Compare request, query stored (fsync), published.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -116,6 +123,109 @@ def run(queries: int) -> list[float]:
             rclpy.shutdown(context=context)
             human.terminate()
             human.wait(timeout=15)
+
+
+def bench_page(answers: int = 40, timeout: float = 600.0) -> dict[str, Any]:
+    """Click -> next query shown [ms] of every answer of a default run but the last, and the
+    learner's answer -> next query [ms] from the same run (see the module docstring)."""
+    import json
+    import socket
+    import threading
+    import urllib.request
+
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.by import By
+
+    from prefmpc_bringup.graph_run import RunSettings, run_in_process
+
+    with socket.socket() as probe:  # a free port for the page
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with tempfile.TemporaryDirectory(prefix="bench-page-") as folder:
+        out = Path(folder) / "run"
+        settings = RunSettings(
+            out=out, labeler="human", record=False,
+            overrides={"human": {"port": port, "label_budget": answers}},
+        )  # fmt: skip
+        result: dict[str, Any] = {}
+
+        def graph() -> None:
+            try:
+                result["summary"] = run_in_process(settings, lambda status: None)
+            except Exception as exc:  # reported by the main thread
+                result["error"] = exc
+
+        runner = threading.Thread(target=graph, daemon=True)
+        runner.start()
+        options = webdriver.ChromeOptions()
+        options.binary_location = "/usr/bin/chromium"
+        for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--window-size=1280,1000"):
+            options.add_argument(flag)
+        options.add_argument(f"--user-data-dir={Path(folder) / 'chromium'}")
+        driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+        url = f"http://127.0.0.1:{port}/"
+        deadline = time.monotonic() + timeout
+        try:
+            while True:  # the human node starts in its own process
+                try:
+                    urllib.request.urlopen(url + "api/state", timeout=1).read()
+                    break
+                except OSError:
+                    if time.monotonic() > deadline or not runner.is_alive():
+                        raise RuntimeError(f"no labelling page at {url}: {result}") from None
+                    time.sleep(0.2)
+            driver.get(url)
+            answered = 0
+            last = ""
+            while answered < answers and time.monotonic() < deadline and runner.is_alive():
+                shown = driver.find_element(By.ID, "query-id").text
+                visible = driver.find_element(By.ID, "query").is_displayed()
+                if not visible or shown == last:
+                    time.sleep(0.005)
+                    continue
+                state = json.loads(urllib.request.urlopen(url + "api/state", timeout=5).read())
+                pair = state["current"]
+                side = (
+                    "first"
+                    if sum(pair["first"]["norm"]) <= sum(pair["second"]["norm"])
+                    else ("second")
+                )  # a person who likes the smaller outputs
+                driver.find_element(By.ID, f"answer-{side}").click()
+                last = shown
+                answered += 1
+            runner.join(timeout=max(deadline - time.monotonic(), 1.0))
+            shown_ms = [
+                t["ms"] for t in driver.execute_script("return window.prefmpcTimings.shown")
+            ]
+        finally:
+            driver.quit()
+        if "error" in result:
+            raise RuntimeError(f"the run failed: {result['error']!r}")
+        if runner.is_alive():
+            raise RuntimeError(f"the run did not end within {timeout} s ({answered} answers)")
+        events = [
+            json.loads(line) for line in (out / "human_queries.jsonl").read_text().splitlines()
+        ]
+    learner_ms = [
+        1e3 * (query["received"] - answer["answered_at"])
+        for answer, query in zip(
+            [e for e in events if e["event"] == "answer"][:-1],
+            [e for e in events if e["event"] == "query"][1:],
+            strict=True,
+        )
+    ]
+    return {
+        "shown_ms": shown_ms,
+        "learner_ms": learner_ms,
+        "answers": answered,
+        "n_labels": result["summary"]["metrics"]["n_labels"],
+    }
+
+
+def quantiles(values: list[float]) -> tuple[float, float]:
+    """(p50, p95) of `values`."""
+    return float(np.quantile(values, 0.5)), float(np.quantile(values, 0.95))
 
 
 def main() -> int:

@@ -14,6 +14,10 @@ Sections (``--only`` takes a comma-separated subset, in this order):
 * ``iteration``: one AL iteration (label in to next query ready) per recipe and strategy
   (`bench_learner.bench_iteration`), and the peers' time per label, mean over a 40-label run
   (`bench_learner.bench_peer_labels`), beside prefmpc's random sampling of the same run.
+* ``human``: a labelling session as a person lives it: a default ``prefmpc run --labeler
+  human`` (40 answers) answered by clicks in headless Chromium, click -> next query drawn,
+  p50 and p95, beside the learner's part of it (answer stored -> next query received, the AL
+  iteration time of the graph) in the same run (`bench_human.bench_page`).
 * ``seed``: one whole seed: `prefmpc_learner.experiment.seed.run_seed` (both recipes, every
   run, best C^0, test evaluation) in a fresh process set up as an experiment worker, with JAX's
   compilation cache warm vs empty (the baseline: the seed with its compilation), both in a new
@@ -45,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_mpc
 from timing import Figure, blas_info, table, timed
 
-SECTIONS = ("mpc", "loop", "batch", "train", "iteration", "seed", "seeds", "graph")
+SECTIONS = ("mpc", "loop", "batch", "train", "iteration", "human", "seed", "seeds", "graph")
 
 
 def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
@@ -206,6 +210,38 @@ def section_iteration(raw: dict[str, Any], quick: bool) -> list[Figure]:
         for s in ("glisp", "prefbo")
     ]
     return out
+
+
+def section_human(raw: dict[str, Any], quick: bool) -> list[Figure]:
+    import bench_human
+
+    from prefmpc_bringup.isolation import isolate
+
+    isolate()
+    r = bench_human.bench_page()
+    raw["human_page"] = r
+    (p50, p95), (l50, l95) = (bench_human.quantiles(r[k]) for k in ("shown_ms", "learner_ms"))
+    base = "the learner's part: answer stored -> next query received"
+    cycles = f"{len(r['shown_ms'])} answers of a {r['answers']}-answer run"
+    return [
+        Figure(
+            "answer click -> next query shown, p95",
+            p95,
+            "ms",
+            l95,
+            f"{base}, p95",
+            target=("<=", 300.0),
+            note=f"{cycles}, headless Chromium; max {max(r['shown_ms']):.0f} ms",
+        ),
+        Figure(
+            "answer click -> next query shown, p50",
+            p50,
+            "ms",
+            l50,
+            f"{base}, p50",
+            note="the rest of the click's time is the page, the web server and the transport",
+        ),
+    ]
 
 
 SEED_CALL = """

@@ -94,7 +94,13 @@ class RunSettings:
         """Overrides of one node: the run's output folders, then the user's (for every node,
         then for this one)."""
         learner = {"output_dir": str(self.out), "theta_subscribers": 2 if self.record else 1}
-        human = {"store": str(self.out / "human_queries.jsonl")}
+        human = {
+            "store": str(self.out / "human_queries.jsonl"),
+            # the page names the recording at the run's end (a resumed run's is its own folder)
+            "recording": str(self.overrides.get("recorder", {}).get("output", self.bag))
+            if self.record
+            else "",
+        }
         own: dict[str, dict[str, Any]] = {
             "learner": learner,
             "recorder": {"output": str(self.bag)},
