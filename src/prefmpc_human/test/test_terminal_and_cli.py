@@ -31,7 +31,7 @@ STATE = {
             "norm": [0.2, 0.2, 0.1],
             "u": [[2, 1]],
         },
-    },  # fmt: skip
+    },
     "labeller": {"name": "human", "band": {"kind": "norm", "eps": 0.05, "caption": "settled"}},
     "last_answer": "q6",
     "counts": {"pending": 1, "answered": 3, "skips": 0, "budget": 0},
