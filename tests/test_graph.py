@@ -23,6 +23,7 @@ SIZES = {"iterations": 2, "n_pool": 12, "n_initial": 5, "n_eval": 3, "n_controll
 GRAPH_TOPICS = set(names.RECORDED_TOPICS) - {
     names.PENDING_TOPIC,  # the human node's
     names.service_events(names.ANSWER_SERVICE),
+    names.service_events(names.WITHDRAW_SERVICE),  # served by the learner, called by no one
 }
 
 

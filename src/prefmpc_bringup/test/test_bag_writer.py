@@ -104,7 +104,9 @@ def sample_messages() -> list[tuple[str, str, Any]]:
         (
             "/prefmpc/pending",
             "prefmpc_msgs/msg/PendingQuery",
-            T["prefmpc_msgs/msg/PendingQuery"](stamp(4), "q-1", trajectory(3), trajectory(4), 2, 8),
+            T["prefmpc_msgs/msg/PendingQuery"](
+                stamp(4), "q-1", trajectory(3), trajectory(4), 2, 8, True
+            ),
         ),
         ("/clock", "rosgraph_msgs/msg/Clock", T["rosgraph_msgs/msg/Clock"](stamp(5).stamp)),
         ("/prefmpc/compare/_service_event", f"{compare}_Event", event),
