@@ -195,9 +195,7 @@ def bench_page(answers: int = 40, timeout: float = 600.0) -> dict[str, Any]:
                 last = shown
                 answered += 1
             runner.join(timeout=max(deadline - time.monotonic(), 1.0))
-            shown_ms = [
-                t["ms"] for t in driver.execute_script("return window.prefmpcTimings.shown")
-            ]
+            timings = driver.execute_script("return window.prefmpcTimings.shown")
         finally:
             driver.quit()
         if "error" in result:
@@ -216,7 +214,9 @@ def bench_page(answers: int = 40, timeout: float = 600.0) -> dict[str, Any]:
         )
     ]
     return {
-        "shown_ms": shown_ms,
+        "shown_ms": [t["ms"] for t in timings],
+        "state_ms": [t["state_ms"] for t in timings],  # click -> the next query's state arrives
+        "draw_ms": [t["draw_ms"] for t in timings],  # that state -> drawn
         "learner_ms": learner_ms,
         "answers": answered,
         "n_labels": result["summary"]["metrics"]["n_labels"],

@@ -279,10 +279,10 @@ class HumanNode(GraphNode):
             return
         self.progress = progress_state(msg, self.C)
         changed = False
-        for query_id in msg.withdrawn:
+        for query_id, requery in zip(msg.withdrawn, msg.requery_ids, strict=False):
             if query_id in self.store.answered:
                 try:
-                    self.store.withdraw(query_id, "learner")
+                    self.store.withdraw(query_id, "learner", requery_id=requery)
                     changed = True
                 except WithdrawRejectedError as exc:
                     self.get_logger().error(f"withdrawal of {query_id} not stored here: {exc}")
@@ -339,10 +339,11 @@ class HumanNode(GraphNode):
                 self.get_logger().warning(f"withdrawal of {query_id} refused: {result.reason}")
                 reply((False, result.reason))
                 return
-            try:
-                self.store.withdraw(query_id, source, comment, result.requery_id)
-            except WithdrawRejectedError as exc:  # the learner's list brings it back later
-                self.get_logger().error(f"withdrawal of {query_id} not stored here: {exc}")
+            if query_id in self.store.answered:  # (not stored yet from /learner/progress)
+                try:
+                    self.store.withdraw(query_id, source, comment, result.requery_id)
+                except WithdrawRejectedError as exc:  # the learner's list brings it back later
+                    self.get_logger().error(f"withdrawal of {query_id} not stored here: {exc}")
             self.get_logger().info(f"{query_id} withdrawn ({source}); asked again as "
                                    f"{result.requery_id}")  # fmt: skip
             self.publish_pending()

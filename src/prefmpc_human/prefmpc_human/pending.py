@@ -158,8 +158,8 @@ class PendingStore:
                 self.skips += 1
         elif event == "withdraw":
             withdrawal = Withdrawal(**record)
-            answer = self.answered.pop(withdrawal.query_id, None)
-            if answer is not None:
+            if withdrawal.query_id in self.answered:
+                answer = self.answered.pop(withdrawal.query_id)
                 self.withdrawn[withdrawal.query_id] = (answer, withdrawal)
 
     def _write(self, record: dict[str, Any]) -> None:

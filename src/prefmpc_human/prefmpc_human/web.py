@@ -48,6 +48,7 @@ WITHDRAW_FIELDS = {"query_id", "comment"}
 TOKEN_PARAM, TOKEN_HEADER = "token", "x-prefmpc-token"
 TOKEN_FORM = re.compile(r"[A-Za-z0-9_-]{16,128}")
 MAX_CONNECTIONS = 64  # open connections (event streams included) the server accepts at once
+STOP_WAIT = 1  # seconds the server lets open requests finish when the node stops
 # on every response: no caching (state, token), no Referer (the token is in the URL), no framing
 SECURITY_HEADERS = [
     (b"cache-control", b"no-store"),
@@ -319,6 +320,7 @@ class WebServer:
             log_level="warning",
             lifespan="off",
             limit_concurrency=MAX_CONNECTIONS,
+            timeout_graceful_shutdown=STOP_WAIT,  # an open page's event stream never ends
         )
         self.server = uvicorn.Server(config)  # in a thread it leaves signals to the node
         self.thread = threading.Thread(target=self.server.run, name="prefmpc-web", daemon=True)

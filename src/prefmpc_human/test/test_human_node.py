@@ -233,9 +233,12 @@ def test_a_withdrawal_the_learner_lists_is_stored_here_too(executor, graph_nodes
     progress = learner.create_publisher(
         LearnerProgress, names.LEARNER_PROGRESS_TOPIC, qos.LATCHED_QOS
     )
-    progress.publish(LearnerProgress(withdrawn=["q", "unknown-here"], done=False))
+    progress.publish(
+        LearnerProgress(withdrawn=["q", "unknown-here"], requery_ids=["q/r1", "u/r1"], done=False)
+    )
     spin_until(executor, lambda: "q" in human.store.withdrawn)
     assert human.store.withdrawn["q"][1].requested_by == "learner"
+    assert human.store.withdrawn["q"][1].requery_id == "q/r1"
     assert human.page.get()["progress"]["withdrawn"] == ["q", "unknown-here"]
 
 

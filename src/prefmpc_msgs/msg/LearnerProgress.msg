@@ -14,5 +14,6 @@ int32[] measure_iterations             # iteration k of each point of the measur
 float64[] measure_values               # the measure after iteration k, in [0, 1]
 uint32[] measure_counts                # answers each point rests on
 string[] withdrawn                     # query ids of this run whose answers were withdrawn
+string[] requery_ids                   # the id each one's pair is asked again as (same order)
 bool done                              # the run is over: `theta` is the final controller
 string summary_path                    # the run's summary.json ("" until done, or none written)

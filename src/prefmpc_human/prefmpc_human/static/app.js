@@ -4,6 +4,7 @@
 
 let current = null;
 let lastAnswer = null;
+let lastShown = null;  // the query drawn last: it stays, greyed, until the next one
 let shownProgress = "";
 // the page's token (served beyond loopback), sent back with every request
 const TOKEN = new URLSearchParams(location.search).get("token");
@@ -204,7 +205,11 @@ function render(state) {
   document.getElementById("learner").textContent = statusText(state.status);
   const previous = current ? current.query_id : null;
   current = state.current;
-  document.getElementById("query").hidden = !current;
+  // the last pair stays drawn (greyed) until the next comes: no layout from nothing each time
+  document.getElementById("query").hidden = !current && !lastShown;
+  if (current) lastShown = current.query_id;
+  document.getElementById("query").classList.toggle("waiting", !current);
+  document.querySelectorAll("button[data-choice]").forEach((b) => { b.disabled = !current; });
   document.getElementById("idle").hidden = !!current;
   const band = state.labeller ? state.labeller.band : null;
   if (current) {
@@ -213,10 +218,13 @@ function render(state) {
     document.getElementById("band-caption").textContent = bandNote(band) +
       "Dashed: input limits.";
     const id = current.query_id;
+    const arrived = performance.now();
     showPair(state).then(() => {
       const t = window.prefmpcTimings;
-      if (id !== previous && t.clicked !== null) {
-        t.shown.push({ query_id: id, ms: performance.now() - t.clicked });
+      if (id !== previous && t.clicked !== null) {  // the state's arrival, then its drawing
+        const now = performance.now();
+        t.shown.push({ query_id: id, ms: now - t.clicked, state_ms: arrived - t.clicked,
+                       draw_ms: now - arrived });
         t.clicked = null;
       }
     });
