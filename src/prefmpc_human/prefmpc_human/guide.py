@@ -18,7 +18,7 @@ def guide_description(guide: str, eps: float) -> dict[str, Any] | None:
     if guide == "none":
         return None
     if guide == "paper":
-        from prefmpc_learner.preference import describe
+        from prefmpc_learner.labellers.paper import describe
 
         return describe(eps)
     raise ValueError(f"guide must be one of {GUIDES}, got {guide!r}")
