@@ -239,7 +239,9 @@ def section_human(raw: dict[str, Any], quick: bool) -> list[Figure]:
             "ms",
             l50,
             f"{base}, p50",
-            note="the rest of the click's time is the page, the web server and the transport",
+            note=f"median click -> the next query's state on the page "
+            f"{bench_human.quantiles(r['state_ms'])[0]:.0f} ms, its drawing (4 plotly plots) "
+            f"{bench_human.quantiles(r['draw_ms'])[0]:.0f} ms",
         ),
     ]
 
