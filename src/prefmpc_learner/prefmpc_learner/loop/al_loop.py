@@ -25,6 +25,15 @@ Documented choices:
 - Each iteration the recipe offers one or more candidates; each is simulated on the
   evaluation states (for the record, and for the paper recipe's choice), the recipe keeps
   one, and only the kept theta stays in the controller pool C^k.
+- Withdrawals (`ALLoop.withdraw`): a label taken back leaves the dataset and its pair is asked
+  again, in the label round that is open (the loop waits for labels) or, when none is (the loop
+  fits, evaluates, selects or simulates), in the next one, as it opens (after its selection:
+  a withdrawal that arrives anywhere between two rounds changes the same state, so a resumed
+  run that replays it ends as the uninterrupted one). The fit at that round's end is the refit
+  without it (and with the pair's new answer). The history keeps every entry as it was made;
+  an entry's ``n_labels`` counts the labels its fit used; `ALLoop.withdrawals` lists each
+  withdrawal. Once the last label round is complete nothing would be fitted again, and a
+  withdrawal is refused; so it is for a strategy that cannot forget a label (the peers).
 - Random streams: the loop's generator ``rng`` (random picks, QS states, the paper's
   initializations); the bootstrap and the policy search draw from child streams of it
   (`POSTERIOR_KEY`, `SEARCH_KEY`), so random sampling picks the same pairs whatever the
@@ -37,6 +46,7 @@ from collections.abc import Generator, Iterable, Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.special import expit
 
 from prefmpc_learner.blas import one_blas_thread
 from prefmpc_learner.config.al_config import ALConfig
@@ -53,6 +63,7 @@ from prefmpc_learner.loop.requests import (
     LabelTask,
     SimTask,
     SimulateRequest,
+    Withdrawal,
 )
 from prefmpc_learner.metrics import max_abs_u, settling_time
 from prefmpc_learner.registries import RECIPES, STRATEGIES
@@ -64,7 +75,7 @@ if TYPE_CHECKING:
     from prefmpc_learner.loop.recipes.base import Recipe
     from prefmpc_learner.loop.strategies.base import Strategy
 
-__all__ = ["POSTERIOR_KEY", "SEARCH_KEY", "ALLoop", "Steps"]
+__all__ = ["POSTERIOR_KEY", "SEARCH_KEY", "ALLoop", "Steps", "WithdrawalError"]
 
 POSTERIOR_KEY = 0xB007
 """Spawn key of the bootstrap's stream under the loop's seed sequence."""
@@ -73,6 +84,10 @@ SEARCH_KEY = 0x5EA2C
 
 Steps = Generator[SimulateRequest | LabelRequest, None, Any]
 """A part of the loop's script: yields requests, may return a value (`yield from`)."""
+
+
+class WithdrawalError(ValueError):
+    """A label that cannot be taken back; the text says why."""
 
 
 def _child_stream(rng: np.random.Generator, key: int) -> np.random.Generator:
@@ -153,6 +168,12 @@ class ALLoop:
         self._wanted: set = set()
         self._pending: SimulateRequest | LabelRequest | None = None
         self._geometry: tuple[dict[TrajKey, int], np.ndarray] | None = None
+        self.withdrawals: list[Withdrawal] = []
+        self.rounds_opened = 0
+        """Label rounds opened so far (round 0: D^0)."""
+        self._deferred: list[int] = []  # withdrawn between rounds: dropped as the next opens
+        self._asked_again: set[int] = set()  # withdrawn, not labelled again yet
+        self._closed = False  # the last label round is complete
         self._script_iter: Iterator = selection.script(self)
         self._advance()
 
@@ -189,9 +210,61 @@ class ALLoop:
         if not 0.0 <= float(label) <= 1.0:
             raise ValueError(f"label must be in [0, 1], got {label}")
         self.labels[int(pair_id)] = float(label)
+        self._asked_again.discard(int(pair_id))
         self._wanted.discard(pair_id)
         if not self._wanted:
             self._advance()
+
+    def withdraw_refusal(self, pair_id: int) -> str | None:
+        """Why the label of ``pair_id`` cannot be taken back now, or None if it can."""
+        if (reason := self.selection.withdraw_refusal()) is not None:
+            return reason
+        if self._closed or self._pending is None:
+            return "the run has had its last label round: nothing would be fitted again"
+        if pair_id in self._asked_again:
+            return f"pair {pair_id} is withdrawn already and asked again"
+        if pair_id not in self.labels:
+            return f"pair {pair_id} has no label"
+        return None
+
+    def withdraw(self, pair_id: int) -> int:
+        """Take back the label of ``pair_id`` (see the module docstring: when it takes
+        effect); returns the label round the pair is asked again in. WithdrawalError if it
+        cannot be (`withdraw_refusal`)."""
+        if (reason := self.withdraw_refusal(pair_id)) is not None:
+            raise WithdrawalError(reason)
+        if isinstance(self._pending, LabelRequest):  # a round is open: the pair joins it
+            round_k = self.rounds_opened - 1
+            label = self.labels.pop(pair_id)
+            self._wanted.add(pair_id)
+            if all(task.pair_id != pair_id for task in self._pending.tasks):
+                task = LabelTask(pair_id, *self.pairs[pair_id])
+                self._pending = LabelRequest((*self._pending.tasks, task))
+        else:
+            round_k, label = self.rounds_opened, self.labels[pair_id]
+            self._deferred.append(pair_id)
+        self._asked_again.add(pair_id)
+        self.withdrawals.append(Withdrawal(pair_id, label, round_k))
+        return round_k
+
+    @property
+    def withdrawn_waiting(self) -> bool:
+        """Whether a withdrawn pair waits for the next label round to open."""
+        return bool(self._deferred)
+
+    def preference_probability(self, pair_id: int) -> float | None:
+        """The current fit's probability that the first trajectory of ``pair_id`` is the
+        preferred one, as it would predict the answer before asking (None before a first
+        fit). Draws nothing: the run is the same whether it is asked or not."""
+        model = self.current
+        if model is None:
+            return None
+        first, second = self.pairs[pair_id]
+        if model.label_model is not None:
+            z = model.label_model.logit(self.profile_differences([(first, second)]))[0]
+        else:
+            z = (self._feats[second] - self._feats[first]) @ model.weights
+        return float(expit(z))
 
     def trajectory(self, key: TrajKey) -> Trajectory:
         """A trajectory the loop has received."""
@@ -205,6 +278,7 @@ class ALLoop:
             pairs=list(self.pairs),
             labels=dict(self.labels),
             controllers=dict(self.controllers),
+            withdrawals=list(self.withdrawals),
         )
 
     # ---- the steps a strategy's script is made of -------------------------------------------
@@ -230,12 +304,20 @@ class ALLoop:
             self._wanted = {t.key for t in tasks}
             yield SimulateRequest(tuple(tasks))
 
-    def label(self, pair_ids: Iterable[int]) -> Steps:
-        """Ask for the labels of the pairs ``pair_ids`` not yet labelled."""
-        tasks = [LabelTask(i, *self.pairs[i]) for i in pair_ids if i not in self.labels]
+    def label(self, pair_ids: Iterable[int], last: bool = False) -> Steps:
+        """One label round: ask for the labels of the pairs ``pair_ids`` not yet labelled and
+        of the pairs withdrawn since the last round (their labels dropped now); ``last``: no
+        round follows (a withdrawal is refused once it is complete)."""
+        self.rounds_opened += 1
+        again, self._deferred = self._deferred, []
+        for i in again:
+            del self.labels[i]
+        ids = dict.fromkeys([*pair_ids, *again])
+        tasks = [LabelTask(i, *self.pairs[i]) for i in ids if i not in self.labels]
         if tasks:
             self._wanted = {t.pair_id for t in tasks}
             yield LabelRequest(tuple(tasks))
+        self._closed = last
 
     def add_pairs(self, pairs: Iterable[tuple[TrajKey, TrajKey]]) -> list[int]:
         """Append pairs to the loop's pairs; their ids."""
@@ -243,18 +325,19 @@ class ALLoop:
         self.pairs.extend(pairs)
         return list(range(start, len(self.pairs)))
 
-    def start(self, with_pool: bool) -> Steps:
-        """D^0 (and the pool, ``with_pool``): added, simulated, D^0 labelled. Returns (D^0's
-        pair ids, the pool's)."""
+    def start(self, with_pool: bool, last: bool = False) -> Steps:
+        """D^0 (and the pool, ``with_pool``): added, simulated, D^0 labelled (``last``: the
+        run's only label round). Returns (D^0's pair ids, the pool's)."""
         labeled = self.add_pairs(self.problem.initial_pairs)
         if with_pool:
             self.pool_ids = self.add_pairs(self.problem.pool_pairs)
         yield from self.simulate([key for pair in self.pairs for key in pair])
-        yield from self.label(labeled)
+        yield from self.label(labeled, last=last)
         return labeled, self.pool_ids
 
     def learn(self, k: int, new_ids: list[int], searches: int = 1) -> Steps:
         """Fit the recipe's candidates of iteration k, evaluate them, keep one, record."""
+        n_labels = len(self.labels)  # what the fit used (a withdrawal may come meanwhile)
         models = self.recipe.candidates(self, k, searches)
         starts = tuple(models)
         for start, model in models.items():
@@ -275,7 +358,7 @@ class ALLoop:
         self.history.append(
             IterationRecord(
                 iteration=k,
-                n_labels=len(self.labels),
+                n_labels=n_labels,
                 loss=float(model.loss),
                 pair_ids=tuple(new_ids),
                 eval_settling=kappa,

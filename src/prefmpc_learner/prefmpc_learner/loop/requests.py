@@ -17,6 +17,7 @@ __all__ = [
     "LabelTask",
     "SimTask",
     "SimulateRequest",
+    "Withdrawal",
 ]
 
 
@@ -91,6 +92,15 @@ class IterationRecord:
         }
 
 
+@dataclass(frozen=True)
+class Withdrawal:
+    """A label taken back: its pair, the label it had, the label round it is asked again in."""
+
+    pair_id: int
+    label: float
+    round: int
+
+
 @dataclass(eq=False)
 class ALResult:
     """History and dataset of one finished loop."""
@@ -101,6 +111,7 @@ class ALResult:
     pairs: list[tuple[TrajKey, TrajKey]]
     labels: dict[int, float]
     controllers: dict[str, Theta] = field(default_factory=dict)
+    withdrawals: list[Withdrawal] = field(default_factory=list)
 
     @property
     def final(self) -> IterationRecord:

@@ -112,6 +112,9 @@ class PeerStrategy(Strategy):
     search: Search
     """The search of the run (made when the run starts)."""
 
+    def withdraw_refusal(self) -> str | None:
+        return f"the {self.name} search cannot forget an answer it has learned from"
+
     def make_search(self, loop: ALLoop) -> Search:
         """The peer's search over the (2 nx + nu)-dimensional log10 weights."""
         raise NotImplementedError

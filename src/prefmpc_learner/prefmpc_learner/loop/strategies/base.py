@@ -33,6 +33,10 @@ class Strategy:
     in_graph: ClassVar[bool] = True
     peer: ClassVar[bool] = False
 
+    def withdraw_refusal(self) -> str | None:
+        """Why no label of this strategy's runs can be taken back (None: they can)."""
+        return None
+
     def __init__(self, config: ALConfig) -> None:
         self.config = config
 
@@ -56,15 +60,20 @@ class Strategy:
 
     def script(self, loop: ALLoop) -> Steps:
         """alg:ALloop: D^0 and theta^0, then per iteration `new_pairs`, labels, a refit; ends
-        early when `new_pairs` has nothing to ask."""
-        labeled, pool_ids = yield from loop.start(with_pool=self.uses_pool())
+        early when `new_pairs` has nothing to ask (after one more round and refit for the
+        pairs withdrawn meanwhile, if any)."""
+        iterations = self.config.sizes.iterations
+        labeled, pool_ids = yield from loop.start(self.uses_pool(), last=iterations == 0)
         yield from loop.learn(0, labeled)
-        for k in range(1, self.config.sizes.iterations + 1):
+        for k in range(1, iterations + 1):
             new_ids = yield from self.new_pairs(loop, k, pool_ids)
-            if new_ids is None:
+            ended = new_ids is None
+            if ended and not loop.withdrawn_waiting:
                 return
-            yield from loop.label(new_ids)
-            yield from loop.learn(k, new_ids)
+            yield from loop.label(new_ids or [], last=k == iterations or ended)
+            yield from loop.learn(k, new_ids or [])
+            if ended:
+                return
 
     def new_pairs(self, loop: ALLoop, k: int, pool_ids: list[int]) -> Steps:
         """The pair ids to label at iteration k (None: nothing left to ask); may yield the

@@ -25,5 +25,5 @@ class AllLabels(Strategy):
     def script(self, loop: ALLoop) -> Steps:
         labeled, pool_ids = yield from loop.start(with_pool=True)
         loop.recipe.prime(loop)
-        yield from loop.label(pool_ids)
+        yield from loop.label(pool_ids, last=True)
         yield from loop.learn(0, labeled + pool_ids, searches=self.config.sizes.iterations + 1)
