@@ -128,3 +128,21 @@ def test_a_failing_labeller_is_skipped_with_the_reason_and_the_node_keeps_servin
     assert reason in answer.comment
     again = ask(ros_context, executor, first, second, query_id="q2")
     assert again.preferred == Compare.Response.PREFER_SECOND
+
+
+@pytest.mark.parametrize("flip", [0.0, 0.2])
+def test_the_oracle_describes_its_rule_and_band_on_the_labeller_topic(ros_context, executor, flip):
+    from prefmpc_common import qos
+    from prefmpc_msgs.msg import LabellerDescription
+
+    listener = rclpy.create_node("listener", context=ros_context)
+    seen: list[LabellerDescription] = []
+    listener.create_subscription(
+        LabellerDescription, names.LABELLER_TOPIC, seen.append, qos.LATCHED_QOS
+    )
+    params = [Parameter("eps", value=0.08), Parameter("flip_prob", value=flip)]
+    for node in (listener, OracleNode(context=ros_context, parameter_overrides=params)):
+        executor.add_node(node)
+    spin_until(executor, lambda: seen)
+    assert (seen[0].name, seen[0].band_kind, seen[0].band_eps) == ("paper", "norm", 0.08)
+    assert "||y||_2 <= 0.08" in seen[0].band_caption  # the norm of y, not each output

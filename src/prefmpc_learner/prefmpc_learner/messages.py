@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from prefmpc_learner.trajectory import Trajectory
+from prefmpc_msgs.msg import LabellerDescription
 from prefmpc_msgs.msg import Trajectory as TrajectoryMsg
 from prefmpc_plant.episode import MAX_STEPS
 
@@ -52,3 +53,16 @@ def trajectory_from_message(msg: TrajectoryMsg) -> Trajectory:
     if not np.array_equal(x[0], np.asarray(msg.x0, dtype=float)):
         raise MalformedMessageError("x0 differs from the first row of x")
     return Trajectory(x=x, u=u, controller=msg.controller, theta_version=int(msg.theta_version))
+
+
+def description_message(described: dict) -> LabellerDescription:
+    """The /prefmpc/labeller message of a Labeller's ``describe()`` (no band: ``band_kind``
+    "")."""
+    band = described.get("band")
+    return LabellerDescription(
+        name=str(described["name"]),
+        summary=str(described.get("summary", "")),
+        band_kind="" if band is None else str(band["kind"]),
+        band_eps=0.0 if band is None else float(band["eps"]),
+        band_caption="" if band is None else str(band["caption"]),
+    )

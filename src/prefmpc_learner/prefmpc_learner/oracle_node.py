@@ -27,9 +27,14 @@ from prefmpc_common.spin import spin_node
 from prefmpc_learner.labellers.build import make_labeller
 from prefmpc_learner.labellers.calls import DEFAULT_TIMEOUT, GuardedLabeller, LabellerError
 from prefmpc_learner.labellers.protocol import FIRST, SECOND, LabellerContext
-from prefmpc_learner.messages import MalformedMessageError, trajectory_from_message
+from prefmpc_learner.messages import (
+    MalformedMessageError,
+    description_message,
+    trajectory_from_message,
+)
 from prefmpc_learner.metrics import EPS
 from prefmpc_learner.registries import LABELLERS
+from prefmpc_msgs.msg import LabellerDescription
 from prefmpc_msgs.srv import Compare
 from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
@@ -98,6 +103,13 @@ class OracleNode(GraphNode):
         self.service.configure_introspection(
             self.get_clock(), qos.EVENT_QOS, ServiceIntrospectionState.CONTENTS
         )
+        # its description, latched for a page that draws its band and for the recording
+        self.description_pub = self.create_publisher(
+            LabellerDescription, names.LABELLER_TOPIC, qos.LATCHED_QOS
+        )
+        description = description_message(built.describe())
+        description.header.stamp = self.get_clock().now().to_msg()
+        self.description_pub.publish(description)
 
     def on_compare(self, request: Compare.Request, response: Compare.Response):
         start = time.perf_counter()
