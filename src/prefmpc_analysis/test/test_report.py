@@ -54,8 +54,10 @@ def test_metrics_and_counts_equal_summary_json(report, summary):
     assert math.isclose(
         report["metrics"]["eval_mean_settling"], summary["metrics"]["eval_mean_settling"]
     )
-    # a resumed run's reused labels were never asked, so no recording can show them
-    counts = {k: v for k, v in summary["counts"].items() if k != "reused_labels"}
+    # a resumed run's reused labels and replayed withdrawals were never sent, so no recording
+    # of it can show them
+    replayed = ("reused_labels", "replayed_withdrawals")
+    counts = {k: v for k, v in summary["counts"].items() if k not in replayed}
     assert report["counts"] == counts
     assert summary["counts"]["reused_labels"] == 0
     assert report["theta_versions"] == summary["theta_versions"]
@@ -71,7 +73,8 @@ def test_tables_hold_every_query_episode_and_theta(run_dir, summary):
     assert tables.thetas.version.tolist() == list(range(1, summary["theta_versions"] + 1))
     used = tables.thetas[tables.thetas.first_used.notna()]
     assert (used.first_used >= used.time).all()  # a version is used only after it was published
-    assert set(tables.episodes.kind) == {"pool", "evaluation"}
+    # the showcase: the best C^0's closed loop from an evaluation state, for the labelling page
+    assert set(tables.episodes.kind) == {"pool", "evaluation", "showcase"}
     n_steps = summary["config"]["n_steps"]
     assert (tables.ticks.groupby("episode_id").size() == n_steps + 1).all()
     final = tables.thetas[tables.thetas.kind == "kept"].iloc[-1]

@@ -7,6 +7,21 @@ trajectory is attributable to one theta; a restarted plant or MPC costs a rerun,
 trajectory). Labels come from /prefmpc/compare and are stored durably before they count, so a
 run whose learner died resumes without asking a label twice.
 
+Withdrawals (/prefmpc/withdraw): an answer of this run is taken back durably (a record in
+labels.jsonl) before the reply; the loop drops the label and asks its pair again under a new
+query id (`<query id>/r<n>`), refitting at the end of that label round (`ALLoop.withdraw`). A
+resumed run replays the withdrawals where they were in the log, so it ends as the
+uninterrupted run with the same events. /learner/progress (latched) tells the labelling page
+what the labels bought: the published theta's closed loop and the best C^0's from one
+evaluation state, the learner's agreement with the answers it predicted (label-only), the
+withdrawn queries and, at the end, where the summary is.
+
+Waiting for a label: a labeller that publishes its pending set (/prefmpc/pending: the human
+node) is never asked again on a timer; the wait is logged once, and the query is sent again
+only when that set shows the request is gone (a restarted node: a new session, or the query
+held without a waiting request). A labeller that publishes none (the oracle) is asked again
+every `label_resend` seconds.
+
 Nothing here blocks: episodes, acknowledgements and labels are futures awaited in one
 coroutine, so the executor serves every other node meanwhile. A retraining runs in the
 executor's thread: rclpy 7.1.6's EventsExecutor deadlocks when a Python worker thread completes
@@ -20,6 +35,8 @@ import math
 import signal
 import sys
 import time
+from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,26 +46,29 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.service_introspection import ServiceIntrospectionState
 from rclpy.task import Future, Task
 
 from prefmpc_common import names, qos
-from prefmpc_common.durable_log import DurableLog
+from prefmpc_common.durable_log import DurableLog, DurableLogError
 from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import interrupt_once, interrupted_start, quiet_cleanup
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.jsonio import jsonable
-from prefmpc_learner.loop.al_loop import ALLoop
+from prefmpc_learner.loop.al_loop import ALLoop, WithdrawalError
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import split_generators
+from prefmpc_learner.loop.progress import AGREEMENT, FAVOURED, AgreementCurve, favoured
 from prefmpc_learner.loop.requests import IterationRecord, SimTask, SimulateRequest
 from prefmpc_learner.messages import trajectory_message
 from prefmpc_learner.registries import STRATEGIES
+from prefmpc_learner.trajectory import Trajectory
 from prefmpc_mpc.messages import theta_message
 from prefmpc_mpc.theta import Theta
-from prefmpc_msgs.msg import Episode, LearnerStatus, ObjectiveParams
-from prefmpc_msgs.srv import Compare, ResetEpisode
+from prefmpc_msgs.msg import Episode, LearnerProgress, LearnerStatus, ObjectiveParams, PendingSet
+from prefmpc_msgs.srv import Compare, ResetEpisode, Withdraw
 from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
 
 WATCHDOG_MIN_DELAY = 0.005  # s: the watchdog fires at the earliest deadline, at most this often
@@ -65,6 +85,29 @@ class GraphError(RuntimeError):
 
 class TimedOutError(GraphError):
     """Nothing came within the timeout (a node died and is being restarted, or is gone)."""
+
+
+@dataclass
+class Watch:
+    """A query sent to a labeller that publishes its pending set: `lost` is set (with the
+    reason) once that set shows no request of ours waits there any more."""
+
+    lost: Future
+    sent_session: str  # the labeller's session when the query was sent ("" if none seen)
+    held_by: str = ""  # the session that showed a request waiting for it
+
+
+def first_of(*futures: Future) -> Future:
+    """A future done with the first of `futures` that is done."""
+    either = Future()
+
+    def settle(done: Future) -> None:
+        if not either.done():
+            either.set_result(done)
+
+    for future in futures:
+        future.add_done_callback(settle)
+    return either
 
 
 def summary_dict(
@@ -119,7 +162,12 @@ class LearnerNode(GraphNode):
         self.episode_timeout = p("episode_timeout", 30.0, text("wall seconds per episode")).value
         self.label_timeout = p("label_timeout", 0.0, text("wall seconds per label; 0 = wait")).value
         self.label_resend = p(
-            "label_resend", 10.0, text("resend an unanswered query after this many s; 0 = never")
+            "label_resend",
+            10.0,
+            text(
+                "resend an unanswered query after this many s to a labeller that publishes no "
+                "pending set (the oracle); 0 = never"
+            ),
         ).value
         self.max_attempts = p("max_attempts", 3, _int("tries of an episode or label", 1)).value
         resume = p(
@@ -145,10 +193,21 @@ class LearnerNode(GraphNode):
         self.labels = DurableLog(self.output / "labels.jsonl") if self.output else None
         if resume and self.labels is None:
             raise ValueError("resume needs output_dir (the run's labels.jsonl)")
-        # query id -> its durable label, from the run being resumed (each used once, in order)
-        self.stored_labels = (
-            {r["query_id"]: r for r in self.labels.load()} if resume and self.labels else {}
-        )
+        # the run being resumed: every record (labels and withdrawals), in order, and each
+        # label by query id (each used once, in order)
+        self.replay = self.labels.load() if resume and self.labels else []
+        self.replayed = 0  # records of `replay` applied so far
+        self.stored_labels = {r["query_id"]: r for r in self.replay if "event" not in r}
+        self.ledger: dict[str, int] = {}  # query id -> pair id: the labels of this run
+        self.withdrawn: dict[str, str] = {}  # query id -> the id its pair is asked again as
+        self.withdrawals: list[dict[str, Any]] = []  # for summary.json
+        self.relabels: Counter[int] = Counter()  # pair id -> its withdrawals so far
+        self.asking: set[str] = set()  # query ids sent, not answered yet
+        self.agreement = AgreementCurve()
+        self.watching: dict[str, Watch] = {}
+        self.labeller_session = ""  # the session of the latest /prefmpc/pending
+        self.showcase: dict[tuple[str, str], Trajectory] = {}
+        self.learned_msg: ObjectiveParams | None = None  # the learned theta published last
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.version = 0
         self.mpc_version = 0  # the newest theta version the MPC reported using
@@ -159,7 +218,8 @@ class LearnerNode(GraphNode):
         self.episode_of: dict[tuple[str, str], int] = {}  # trajectory key -> its episode id
         self.acks: dict[int, Future] = {}
         self.counts = {
-            "episodes": 0, "reruns": 0, "ticks": 0, "labels": 0, "queries": 0, "reused_labels": 0
+            "episodes": 0, "reruns": 0, "ticks": 0, "labels": 0, "queries": 0, "reused_labels": 0,
+            "replayed_withdrawals": 0,
         }  # fmt: skip
         self.done = Future()
         self.run_task: Task | None = None
@@ -168,6 +228,14 @@ class LearnerNode(GraphNode):
         self.theta_pub = self.create_publisher(ObjectiveParams, names.THETA_TOPIC, qos.LATCHED_QOS)
         self.status_pub = self.create_publisher(
             LearnerStatus, names.LEARNER_STATUS_TOPIC, qos.LATCHED_QOS
+        )
+        self.progress_pub = self.create_publisher(
+            LearnerProgress, names.LEARNER_PROGRESS_TOPIC, qos.LATCHED_QOS
+        )
+        self.create_subscription(PendingSet, names.PENDING_TOPIC, self.on_pending, qos.PENDING_QOS)
+        self.withdraw_srv = self.create_service(Withdraw, names.WITHDRAW_SERVICE, self.on_withdraw)
+        self.withdraw_srv.configure_introspection(
+            self.get_clock(), qos.EVENT_QOS, ServiceIntrospectionState.CONTENTS
         )
         self.create_subscription(Episode, names.EPISODE_TOPIC, self.on_episode, qos.STREAM_QOS)
         self.create_subscription(
@@ -226,6 +294,33 @@ class LearnerNode(GraphNode):
         if future is not None and not future.done():
             future.set_result(msg)
 
+    def on_withdraw(self, request: Withdraw.Request, response: Withdraw.Response):
+        """Take back an answer of this run (stored before the reply), or say why not."""
+        try:
+            response.requery_id = self.withdraw(
+                request.query_id, request.requested_by, request.comment
+            )
+            response.accepted = True
+        except WithdrawalError as exc:
+            self.get_logger().warning(f"withdrawal of {request.query_id!r} refused: {exc}")
+            response.accepted, response.reason = False, str(exc)
+        return response
+
+    def on_pending(self, msg: PendingSet) -> None:
+        """The labeller's pending set: a query we wait for that it no longer holds with a
+        request waiting (it restarted) is marked lost, and sent again."""
+        self.labeller_session = msg.session
+        held = {q.query_id: q.waiting for q in msg.queries}
+        for query_id, watch in self.watching.items():
+            if watch.lost.done():
+                continue
+            if held.get(query_id):
+                watch.held_by = msg.session
+            elif query_id in held:
+                watch.lost.set_result(f"the labeller (session {msg.session}) restarted")
+            elif msg.session != (watch.held_by or watch.sent_session):
+                watch.lost.set_result(f"the labeller restarted (session {msg.session}) without it")
+
     # ---- the run -----------------------------------------------------------------------------
     async def run(self) -> None:
         """The AL loop, driven through the graph; sets `self.done` with the summary."""
@@ -243,6 +338,7 @@ class LearnerNode(GraphNode):
                     for label_task in request.tasks:
                         label = await self.ask(label_task)
                         self.loop.tell_label(label_task.pair_id, label)
+                        self.replay_withdrawals()
                 while seen < len(self.loop.history):
                     await self.publish_learned(self.loop.history[seen])
                     seen += 1
@@ -251,6 +347,7 @@ class LearnerNode(GraphNode):
                 path = self.output / "summary.json"
                 path.write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
             self.publish_status(LearnerStatus.STATE_DONE, "done")
+            self.publish_progress(done=True)
             self.done.set_result(summary)
         except Exception as exc:  # the run is over: report why, keep the node alive
             self.get_logger().error(f"AL run stopped: {exc!r}")
@@ -265,13 +362,13 @@ class LearnerNode(GraphNode):
         while self.theta_pub.get_subscription_count() < self.theta_subscribers:
             await self.sleep(0.05)
 
-    async def run_episode(self, task: SimTask):
+    async def run_episode(self, task: SimTask, purpose: str | None = None):
         """One trajectory of `task` through the graph, from the plant's record of the episode;
         an episode with mixed theta versions, whose record does not fit, or lost, is rerun (the
         theta published again first when the MPC may have lost it: a restarted MPC answers
         with version 0 until the latched theta reaches it)."""
         controller, state_id = task.key
-        purpose = self.purpose(state_id)
+        purpose = purpose or self.purpose(state_id)
         for attempt in range(1, self.max_attempts + 1):
             try:
                 version = await self.activate(controller, task.theta, task.iteration)
@@ -356,10 +453,17 @@ class LearnerNode(GraphNode):
         raise AssertionError("unreachable")
 
     async def publish_learned(self, record: IterationRecord) -> None:
-        """After a retraining: the kept theta as the current learned one, and the status."""
-        await self.publish_theta(
+        """After a retraining: the kept theta as the current learned one, the status and the
+        progress (the reference's showcase episode first: the MPC keeps the learned theta)."""
+        await self.run_showcase()
+        version = await self.publish_theta(
             record.theta, record.controller_id, self.strategy, record.iteration
         )
+        self.learned_msg = theta_message(
+            record.theta, version, strategy=self.strategy, iteration=record.iteration,
+            controller=record.controller_id,
+        )  # fmt: skip
+        self.publish_progress()
         self.get_logger().info(
             f"iteration {record.iteration}/{self.steps}: {record.n_labels} labels, "
             f"loss {record.loss:.4g}, evaluation settling mean "
@@ -367,12 +471,34 @@ class LearnerNode(GraphNode):
         )
         self.publish_status(LearnerStatus.STATE_TRAINING, "retrained", record)
 
+    def query_id(self, pair_id: int, asked: int | None = None) -> str:
+        """The id of the query of `pair_id`: `<strategy>/seed<s>/pair<i>`, and `/r<n>` once
+        its answer was withdrawn n times (`asked`: that n, else as many as so far)."""
+        n = self.relabels[pair_id] if asked is None else asked
+        base = f"{self.strategy}/seed{self.config.sizes.seed}/pair{pair_id}"
+        return f"{base}/r{n}" if n else base
+
     async def ask(self, task) -> float:
         """The label of one pair from the labeller, stored durably before it is returned."""
-        first, second = self.loop.trajectory(task.first), self.loop.trajectory(task.second)
-        query_id = f"{self.strategy}/seed{self.config.sizes.seed}/pair{task.pair_id}"
+        query_id = self.query_id(task.pair_id)
+        predict = getattr(self.loop, "preference_probability", None)
+        predicted = None if predict is None else predict(task.pair_id)
+        round_k = getattr(self.loop, "rounds_opened", 0) - 1
         if (stored := self.stored_labels.pop(query_id, None)) is not None:
-            return self.reuse_label(task, stored)
+            label = self.reuse_label(task, stored)
+        else:
+            self.asking.add(query_id)
+            try:
+                label = await self.label_of(task, query_id, predicted)
+            finally:
+                self.asking.discard(query_id)
+        self.ledger[query_id] = task.pair_id
+        self.agreement.add(query_id, round_k, predicted, label)
+        return label
+
+    async def label_of(self, task, query_id: str, predicted: float | None) -> float:
+        """The labeller's answer to `query_id`, asked again after a skip."""
+        first, second = self.loop.trajectory(task.first), self.loop.trajectory(task.second)
         request = Compare.Request(
             query_id=query_id,
             first=trajectory_message(first, self.episode_of[task.first]),
@@ -382,7 +508,7 @@ class LearnerNode(GraphNode):
             response = await self.answer_of(request)
             if response.preferred in LABELS:
                 label = LABELS[response.preferred]
-                self.store_label(task, query_id, label, response)
+                self.store_label(task, query_id, label, response, predicted)
                 return label
             self.get_logger().warning(
                 f"{query_id} skipped by {response.answered_by} ({response.comment!r}); "
@@ -391,10 +517,14 @@ class LearnerNode(GraphNode):
         raise GraphError(f"{query_id}: no label after {self.max_attempts} tries")
 
     async def answer_of(self, request: Compare.Request) -> Compare.Response:
-        """The labeller's response, sending the query again every `label_resend` seconds while
-        unanswered (a restarted labeller lost the request it had; it answers a query it already
-        answered from its store, so a resend never asks a person twice)."""
+        """The labeller's response. A labeller that publishes its pending set gets the query
+        again only when that set shows the request gone (`watched_answer`); any other, every
+        `label_resend` seconds while unanswered (a restarted labeller lost the request it had;
+        it answers a query it already answered from its store, so a resend never asks a person
+        twice)."""
         deadline = time.monotonic() + self.label_timeout if self.label_timeout > 0 else math.inf
+        if self.count_publishers(names.PENDING_TOPIC) > 0:
+            return await self.watched_answer(request, deadline)
         while True:
             self.counts["queries"] += 1
             future = self.compare_client.call_async(request)
@@ -409,6 +539,146 @@ class LearnerNode(GraphNode):
                     f"{request.query_id}: no answer in {self.label_resend} s; sending it again"
                 )
 
+    async def watched_answer(self, request: Compare.Request, deadline: float) -> Compare.Response:
+        """The response of a labeller that publishes its pending set: the wait is logged once;
+        the query is sent again only when `on_pending` marks it lost."""
+        query_id = request.query_id
+        self.get_logger().info(
+            f"{query_id} waits for the labeller (it reports its pending queries: sent again "
+            "only if it loses this one)"
+        )
+        while True:
+            self.counts["queries"] += 1
+            answered = self.compare_client.call_async(request)
+            watch = self.watching[query_id] = Watch(Future(), self.labeller_session)
+            wait = deadline - time.monotonic()
+            try:
+                await self.within(first_of(answered, watch.lost), 0.0 if math.isinf(wait)
+                                  else max(wait, 1e-3), f"label of {query_id}")  # fmt: skip
+            finally:
+                del self.watching[query_id]
+            if answered.done():
+                return answered.result()
+            self.get_logger().info(f"{query_id}: {watch.lost.result()}; sending it again")
+
+    def withdraw_refusal(self, query_id: str) -> str | None:
+        """Why the answer to `query_id` cannot be taken back now, or None if it can."""
+        if query_id in self.withdrawn:
+            return f"already withdrawn: {query_id!r} (asked again as {self.withdrawn[query_id]!r})"
+        if query_id in self.asking:
+            return f"not answered yet: {query_id!r} is being asked"
+        if query_id not in self.ledger:
+            where = f" in {self.output}" if self.output else ""
+            return (
+                f"unknown query id {query_id!r}: not a label of this run ({self.strategy}, "
+                f"seed {self.config.sizes.seed}{where}); an earlier run's cannot be withdrawn"
+            )
+        if not hasattr(self.loop, "withdraw_refusal"):
+            return f"the {self.strategy} loop cannot take a label back"
+        return self.loop.withdraw_refusal(self.ledger[query_id])
+
+    def withdraw(
+        self, query_id: str, requested_by: str, comment: str, replayed: bool = False
+    ) -> str:
+        """Take back the answer to `query_id`: stored (unless `replayed` from the log), then
+        dropped from the loop, whose pair is asked again; returns the new query id.
+        WithdrawalError says why not."""
+        if (reason := self.withdraw_refusal(query_id)) is not None:
+            raise WithdrawalError(reason)
+        pair_id = self.ledger[query_id]
+        requery = self.query_id(pair_id, self.relabels[pair_id] + 1)
+        record = {
+            "event": "withdraw",
+            "query_id": query_id,
+            "pair_id": pair_id,
+            "requery_id": requery,
+            "requested_by": requested_by,
+            "comment": comment,
+        }
+        if self.labels is not None and not replayed:
+            try:
+                self.labels.append(record)
+            except DurableLogError as exc:
+                raise WithdrawalError(f"not stored ({exc.strerror}): nothing withdrawn") from exc
+        round_k = self.loop.withdraw(pair_id)
+        self.relabels[pair_id] += 1
+        self.withdrawn[query_id] = requery
+        del self.ledger[query_id]
+        self.agreement.withdraw(query_id)
+        self.withdrawals.append({**record, "round": round_k})
+        self.get_logger().info(
+            f"{query_id} withdrawn ({requested_by}); its pair is asked again as {requery} "
+            f"in label round {round_k}, and fitted at that round's end"
+        )
+        self.publish_progress()
+        return requery
+
+    def replay_withdrawals(self) -> None:
+        """Resuming: apply each stored withdrawal as soon as every label before it in the log
+        has been used (where the uninterrupted run had it)."""
+        while self.replayed < len(self.replay):
+            record = self.replay[self.replayed]
+            if "event" not in record and record["query_id"] in self.stored_labels:
+                return  # a label not used yet
+            if record.get("event") == "withdraw":
+                try:
+                    requery = self.withdraw(
+                        record["query_id"], record["requested_by"], record["comment"], True
+                    )
+                except WithdrawalError as exc:
+                    raise GraphError(
+                        f"labels.jsonl withdraws {record['query_id']}, which this run cannot "
+                        f"({exc}): not the same run (resume with the same parameters)"
+                    ) from exc
+                if requery != record["requery_id"]:
+                    raise GraphError(f"labels.jsonl asks again as {record['requery_id']}, this "
+                                     f"run as {requery}: not the same run")  # fmt: skip
+                self.counts["replayed_withdrawals"] += 1
+            self.replayed += 1
+
+    async def run_showcase(self) -> None:
+        """The best C^0's closed loop from the showcase state, once per member it picks."""
+        state, best = self.showcase_state(), self.favoured()
+        problem = self.loop.problem
+        if state is None or best is None or (best, state) in self.showcase:
+            return
+        task = SimTask((best, state), problem.controllers[best], problem.states[state], -1,
+                       self.config.sizes.n_steps)  # fmt: skip
+        self.showcase[(best, state)] = await self.run_episode(task, purpose=f"showcase {best}")
+
+    def showcase_state(self) -> str | None:
+        """The fixed state of the page's closed loops: the first evaluation state."""
+        states = self.loop.problem.eval_states
+        return states[0] if states else None
+
+    def favoured(self) -> str | None:
+        """The C^0 member the labels favour (`progress.favoured`)."""
+        return favoured(self.loop.pairs, self.loop.labels, self.loop.problem.controllers)
+
+    def publish_progress(self, done: bool = False) -> None:
+        """/learner/progress: what the labels bought so far (see the module docstring)."""
+        state, best = self.showcase_state(), self.favoured()
+        history = self.loop.history
+        ks, values, counts = self.agreement.points(history[-1].iteration if history else 0)
+        msg = LearnerProgress(
+            strategy=self.strategy, showcase_state=state or "", reference_rule=FAVOURED,
+            measure=AGREEMENT[0], measure_caption=AGREEMENT[1], measure_iterations=ks,
+            measure_values=values, measure_counts=counts, withdrawn=list(self.withdrawn),
+            requery_ids=list(self.withdrawn.values()),
+            done=done,
+            summary_path=str(self.output / "summary.json") if done and self.output else "",
+        )  # fmt: skip
+        msg.header.stamp = self.get_clock().now().to_msg()
+        if self.learned_msg is not None:
+            msg.theta = self.learned_msg
+            key = (self.learned_msg.controller, state or "")
+            if key in self.episode_of:
+                msg.published = trajectory_message(self.loop.trajectory(key), self.episode_of[key])
+        if state is not None and best is not None and (best, state) in self.showcase:
+            key = (best, state)
+            msg.reference = trajectory_message(self.showcase[key], self.episode_of[key])
+        self.progress_pub.publish(msg)
+
     def reuse_label(self, task, stored: dict[str, Any]) -> float:
         """The durable label of a resumed run, if it is the same pair; GraphError if not."""
         pair = [list(task.first), list(task.second)]
@@ -421,7 +691,14 @@ class LearnerNode(GraphNode):
         self.counts["reused_labels"] += 1
         return float(stored["label"])
 
-    def store_label(self, task, query_id: str, label: float, response: Compare.Response) -> None:
+    def store_label(
+        self,
+        task,
+        query_id: str,
+        label: float,
+        response: Compare.Response,
+        predicted: float | None,
+    ) -> None:
         self.counts["labels"] += 1
         if self.labels is not None:
             self.labels.append(
@@ -434,12 +711,14 @@ class LearnerNode(GraphNode):
                     "answered_by": response.answered_by,
                     "comment": response.comment,
                     "latency": response.latency.sec + response.latency.nanosec * 1e-9,
+                    "predicted": predicted,  # the learner's probability of "first", before
                 }
             )
 
     def summary(self) -> dict[str, Any]:
         extra = {
             "counts": dict(self.counts),
+            "withdrawals": list(self.withdrawals),
             "theta_versions": self.version,
             "wall_time": time.monotonic() - self.started,
             "parameters": {self.get_name(): self.parameter_values()},
@@ -454,6 +733,8 @@ class LearnerNode(GraphNode):
             n_labels=len(self.loop.labels),
             loss=float("nan"),
             theta_version=self.version,
+            eval_mean_settling_time=float("nan"),  # no evaluation yet
+            eval_max_settling_time=float("nan"),
             message=message,
         )
         msg.header.stamp = self.get_clock().now().to_msg()
