@@ -1,37 +1,38 @@
 """The human labeller's description (a Labeller's `describe()`, PLAN.md): a person at the page,
 with the settling band of a guide the page draws for them, or none.
 
-The guide is a labeller whose band the person may look at, not a rule they must follow: the
-paper's rule (||y||_2 <= eps, the learner's own evaluation) by default, or "none" for no band.
+The guide is a labeller of `prefmpc_learner.registries.LABELLERS` whose band the person may
+look at, not a rule they must follow: the paper's rule (||y||_2 <= eps, the learner's own
+evaluation) by default, any other registered taste (a taste without a band draws none), or
+"none" for no band.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-GUIDES = ("paper", "none")
-"""The guides the page can draw: the paper's rule, or no band."""
+import numpy as np
+
+NO_GUIDE = "none"
 
 
-def guide_description(guide: str, eps: float) -> dict[str, Any] | None:
-    """The description of the guide `guide` (None for "none"); ValueError for another name."""
-    if guide == "none":
+def guide_description(guide: str, plant: Any, eps: float, n_steps: int) -> dict[str, Any] | None:
+    """The description of the labeller `guide` on this plant (None for "none"); ValueError
+    naming `guide` if it is no labeller."""
+    if guide == NO_GUIDE:
         return None
-    if guide == "paper":
-        from prefmpc_learner.labellers.paper import describe
+    from prefmpc_learner.labellers.build import make_labeller
+    from prefmpc_learner.labellers.protocol import LabellerContext
 
-        return describe(eps)
-    raise ValueError(f"guide must be one of {GUIDES}, got {guide!r}")
+    context = LabellerContext(plant, eps, n_steps, np.random.default_rng(0))
+    return dict(make_labeller(guide, context).describe())
 
 
-def human_description(guide: str, eps: float) -> dict[str, Any]:
+def human_description(guide: str, plant: Any, eps: float, n_steps: int) -> dict[str, Any]:
     """The human node's own description: a person, with the guide's band (or no band)."""
-    described = guide_description(guide, eps)
+    described = guide_description(guide, plant, eps, n_steps)
     summary = "a person at the labelling page, by their own judgement"
-    if described is not None and described.get("band"):
+    band = None if described is None else described.get("band")
+    if described is not None and band:
         summary += f"; the plots shade the band of {described['name']}: {described['summary']}"
-    return {
-        "name": "human",
-        "summary": summary,
-        "band": None if described is None else described.get("band"),
-    }
+    return {"name": "human", "summary": summary, "band": band}

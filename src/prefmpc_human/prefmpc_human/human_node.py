@@ -48,7 +48,7 @@ from prefmpc_common.durable_log import DurableLogError
 from prefmpc_common.node import GraphNode
 from prefmpc_common.spin import spin_node
 from prefmpc_human.frontends import InboxAnswer, InboxItem, LabelView
-from prefmpc_human.guide import GUIDES, human_description
+from prefmpc_human.guide import NO_GUIDE, human_description
 from prefmpc_human.messages import (
     choice_name,
     fill_response,
@@ -114,7 +114,9 @@ class HumanNode(GraphNode):
         path = p("store", "human_queries.jsonl", _read_only("JSONL of queries and answers")).value
         self.eps = p("eps", EPS, _read_only("settling band of the guide [output units]")).value
         guide = p(
-            "guide", "paper", _read_only(f"whose settling band the page draws: {GUIDES}")
+            "guide",
+            "paper",
+            _read_only(f"the labeller whose settling band the page draws; {NO_GUIDE!r}: none"),
         ).value
         host = p("host", "127.0.0.1", _read_only("interface of the page; keep it local")).value
         port = p("port", 8765, _read_only("port of the page; 0 = any free port")).value
@@ -133,7 +135,8 @@ class HumanNode(GraphNode):
         plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         self.C = np.asarray(plant.C, dtype=float)
         self.u_box = (np.asarray(plant.u_min).tolist(), np.asarray(plant.u_max).tolist())
-        self.description = human_description(guide, self.eps)
+        n_steps = self.declare("n_steps", 30, "steps of an episode (the guide's runs)")
+        self.description = human_description(guide, plant, self.eps, n_steps)
         self.store = PendingStore(Path(path))
         self.session = secrets.token_hex(8)  # a new one at every start: see the module docstring
         self.waiting: dict[str, list[Future]] = {}
