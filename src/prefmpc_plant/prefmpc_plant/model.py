@@ -2,13 +2,19 @@
 
 A plant is x(t+1) = A x(t) + B u(t), y(t) = C x(t) (eq:sys, eq:lin_sys) with the input box U, the
 state box X (eq:prefMPC:constr:x; +-inf entries mean "no bound") and the box X0 from which initial
-states are drawn (the paper's cal X_0).
+states are drawn (the paper's cal X_0). A `LinearPlant` is also the MPC's model of every other
+plant (`prefmpc_plant.nonlinear`): the linearization at its operating point. Its states, outputs
+and inputs carry names and units (for the labelling page, docs/plants.md) and it may carry the
+learning defaults that suit it (`LEARNING_DEFAULTS`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -20,6 +26,20 @@ MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_PLANT = "oscillating_masses"
 
 _BOX_KEYS = ("u_min", "u_max", "x_min", "x_max", "x0_min", "x0_max")
+NAME_FIELDS = {
+    "state_names": ("nx", "x"),
+    "output_names": ("ny", "y"),
+    "input_names": ("nu", "u"),
+    "state_units": ("nx", ""),
+    "output_units": ("ny", ""),
+    "input_units": ("nu", ""),
+}
+"""Per-component labels of a plant: field -> (its size, the default: prefix + index, or "")."""
+LEARNING_DEFAULTS = ("horizon", "n_steps", "eps", "c0_log10_range")
+"""The learning settings a plant may choose for itself (its ``defaults``): the MPC's horizon, the
+steps of an episode, the settling band and the decades of the C^0 weights. What suits one plant
+does not suit another (a fast unstable pole wants a short period and more steps); the graph and
+the experiment take them unless the user sets them."""
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -47,6 +67,13 @@ class LinearPlant:
     x0_min: np.ndarray
     x0_max: np.ndarray
     name: str = "plant"
+    state_names: Sequence[str] = ()
+    output_names: Sequence[str] = ()
+    input_names: Sequence[str] = ()
+    state_units: Sequence[str] = ()
+    output_units: Sequence[str] = ()
+    input_units: Sequence[str] = ()
+    defaults: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for field in ("A", "B", "C", *_BOX_KEYS):
@@ -87,6 +114,10 @@ class LinearPlant:
             raise ValueError(f"plant Ts must be a positive finite number of seconds, got {Ts}")
         object.__setattr__(self, "Ts", Ts)
         object.__setattr__(self, "name", str(self.name))
+        for key, (size, default) in NAME_FIELDS.items():
+            texts = labels(key, getattr(self, key), getattr(self, size), default)
+            object.__setattr__(self, key, texts)
+        object.__setattr__(self, "defaults", learning_defaults(self.defaults))
 
     def _check_vector(self, field: str, n: int) -> None:
         value = getattr(self, field)
@@ -117,6 +148,11 @@ class LinearPlant:
         """x+ = A x + B u (eq:lin_sys:x); x (..., nx), u (..., nu) broadcast over leading dims."""
         return np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T
 
+    def recoverable(self, x: np.ndarray) -> np.ndarray:
+        """Whether the plant can still be brought back from x (..., nx): everywhere, for a linear
+        plant (a nonlinear one may leave its recoverable region, `prefmpc_plant.nonlinear`)."""
+        return np.ones(np.shape(x)[:-1], dtype=bool)
+
     def output(self, x: np.ndarray) -> np.ndarray:
         """y = C x (eq:lin_sys:y) for x of shape (..., nx)."""
         return np.asarray(x) @ self.C.T
@@ -133,10 +169,12 @@ class LinearPlant:
         return bool(result) if result.ndim == 0 else result
 
     def equals(self, other: LinearPlant) -> bool:
-        """Exact equality of every matrix, box, Ts and name."""
+        """Exact equality of every matrix, box, Ts, name, label and default."""
         return (
             self.name == other.name
             and self.Ts == other.Ts
+            and all(getattr(self, f) == getattr(other, f) for f in NAME_FIELDS)
+            and dict(self.defaults) == dict(other.defaults)
             and all(
                 np.array_equal(getattr(self, f), getattr(other, f))
                 for f in ("A", "B", "C", *_BOX_KEYS)
@@ -149,6 +187,43 @@ class LinearPlant:
         return self.equals(other)
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def labels(what: str, values: Sequence[str], n: int, default: str) -> tuple[str, ...]:
+    """``values`` as n strings; none given: ``default`` + "1".."n" for names, "" for units."""
+    if isinstance(values, str):
+        raise ValueError(f"plant {what} must be a list of {n} strings, got the string {values!r}")
+    out = tuple(str(v) for v in values)
+    if not out:
+        return tuple(f"{default}{i + 1}" if default else "" for i in range(n))
+    if len(out) != n:
+        raise ValueError(f"plant {what} must have {n} entries, got {len(out)}: {list(out)}")
+    return out
+
+
+def learning_defaults(values: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A plant's learning defaults, checked: only `LEARNING_DEFAULTS`, each of its kind."""
+    if not isinstance(values, Mapping):
+        raise ValueError(f"plant defaults must be a mapping, got {type(values).__name__}")
+    unknown = sorted(set(values) - set(LEARNING_DEFAULTS))
+    if unknown:
+        raise ValueError(f"plant defaults {unknown}: a plant may set {list(LEARNING_DEFAULTS)}")
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if key in ("horizon", "n_steps"):
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"plant default {key} must be a positive integer, got {value!r}")
+            out[key] = int(value)
+        elif key == "eps":
+            if not (np.isfinite(float(value)) and float(value) > 0):
+                raise ValueError(f"plant default eps must be positive, got {value!r}")
+            out[key] = float(value)
+        else:
+            lo, hi = (float(v) for v in value)
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+                raise ValueError(f"plant default c0_log10_range must be [lo, hi], got {value!r}")
+            out[key] = (lo, hi)
+    return MappingProxyType(out)
 
 
 def discretize(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -215,6 +290,12 @@ def oscillating_masses(
         x0_min=-x0_max,
         x0_max=x0_max,
         name="oscillating_masses",
+        state_names=(*(f"p{i + 1}" for i in range(n)), *(f"v{i + 1}" for i in range(n))),
+        output_names=tuple(f"p{i + 1}" for i in range(n)),
+        input_names=("F1", "F2"),
+        state_units=("m",) * n + ("m/s",) * n,
+        output_units=("m",) * n,
+        input_units=("N", "N"),
     )
 
 
@@ -244,15 +325,25 @@ def _yaml_bound(data: dict[str, Any], key: str, path: str, default: float | None
         raise ValueError(f"{path}: key {key!r} is not numeric: {exc}") from exc
 
 
+YAML_KEYS = frozenset(
+    {"name", "Ts", "A", "B", "Ac", "Bc", "C", *_BOX_KEYS, *NAME_FIELDS, "defaults"}
+)
+"""The keys of the YAML format (any other is refused: a misspelt bound would go unnoticed)."""
+
+
 def plant_from_dict(data: dict[str, Any], source: str = "<dict>") -> LinearPlant:
     """Build a plant from a mapping in the YAML format (see models/oscillating_masses.yaml).
 
     Either discrete ``A, B, C`` (``Ts`` optional, default 1.0) or continuous ``Ac, Bc, C, Ts``
     (discretized with zero-order hold). Boxes ``u_min, u_max, x0_min, x0_max`` are required,
-    ``x_min, x_max`` default to -inf/+inf; scalars broadcast to every component.
+    ``x_min, x_max`` default to -inf/+inf; scalars broadcast to every component. Optional:
+    the labels `NAME_FIELDS` (lists of strings) and ``defaults`` (`LEARNING_DEFAULTS`).
     """
     if not isinstance(data, dict):
         raise ValueError(f"{source}: expected a mapping at top level, got {type(data).__name__}")
+    unknown = sorted(set(map(str, data)) - YAML_KEYS)
+    if unknown:
+        raise ValueError(f"{source}: unknown keys {unknown}; the format has {sorted(YAML_KEYS)}")
     has_discrete = "A" in data or "B" in data
     has_continuous = "Ac" in data or "Bc" in data
     if has_discrete and has_continuous:
@@ -279,10 +370,11 @@ def plant_from_dict(data: dict[str, Any], source: str = "<dict>") -> LinearPlant
         "x0_min": _yaml_bound(data, "x0_min", source, None),
         "x0_max": _yaml_bound(data, "x0_max", source, None),
     }
+    extra = {key: data[key] for key in (*NAME_FIELDS, "defaults") if key in data}
     name = str(data.get("name", Path(source).stem))
     try:
-        return LinearPlant(A=A, B=B, C=C, Ts=Ts, name=name, **boxes)
-    except ValueError as exc:
+        return LinearPlant(A=A, B=B, C=C, Ts=Ts, name=name, **boxes, **extra)
+    except (TypeError, ValueError) as exc:
         raise ValueError(f"{source}: {exc}") from exc
 
 
@@ -302,38 +394,40 @@ def load_plant(path: str | Path) -> LinearPlant:
     return plant_from_dict(data, str(path))
 
 
-def plant_by_name(name_or_path: str | Path = DEFAULT_PLANT) -> LinearPlant:
-    """ "oscillating_masses" (the default), a model shipped in ``models/``, or a YAML file path."""
-    text = str(name_or_path)
-    if text == DEFAULT_PLANT:
-        return oscillating_masses()
-    path = Path(text)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return load_plant(path)
-    shipped = MODELS_DIR / f"{text}.yaml"
-    if shipped.exists():
-        return load_plant(shipped)
-    known = sorted({DEFAULT_PLANT, *(p.stem for p in MODELS_DIR.glob("*.yaml"))})
-    raise ValueError(f"unknown plant {text!r}: expected one of {known} or a YAML file path")
+def plant_by_name(name_or_path: str | Path = DEFAULT_PLANT) -> Any:
+    """The plant a name stands for (`prefmpc_plant.registry.plant_by_name`): a registered name
+    ("oscillating_masses", the default; "cartpole", ...), a YAML file, or an import path
+    ``package.module:factory`` of a user's plant; checked, errors name it."""
+    from prefmpc_plant.registry import plant_by_name as resolve
+
+    return resolve(str(name_or_path))
 
 
-def make_plant(model: str = DEFAULT_PLANT, ts: float = 0.0) -> LinearPlant:
-    """The plant named `model` (built-in name or YAML file), re-sampled at `ts` if `ts` > 0.
+def make_plant(model: str = DEFAULT_PLANT, ts: float = 0.0) -> Any:
+    """The plant named `model` (`plant_by_name`), re-sampled at `ts` if `ts` > 0.
 
-    Only continuous-time models (the built-in one, or a YAML file with Ac, Bc) can be re-sampled;
-    a discrete-time model refuses a different Ts.
+    A continuous-time linear model (the masses, a YAML file with Ac, Bc) is discretized at
+    `ts`; a MuJoCo plant steps `ts` / its timestep substeps (a whole number); a discrete-time
+    model or a user's plant refuses a different Ts.
     """
+    from prefmpc_plant.registry import make_plant as resolve
+
+    return resolve(str(model), ts)
+
+
+def resampled(model: str, plant: LinearPlant, ts: float) -> LinearPlant:
+    """The linear `plant` that `model` names, sampled at ``ts`` instead (continuous models)."""
     import yaml
 
-    plant = plant_by_name(model)
-    if ts <= 0 or ts == plant.Ts:
-        return plant
     if model == DEFAULT_PLANT:
         return oscillating_masses(Ts=ts)
-    data = yaml.safe_load(Path(model).read_text())
-    if "A" in data:
+    path = Path(model)
+    if path.suffix not in (".yaml", ".yml") or not path.exists():
+        path = MODELS_DIR / f"{model}.yaml"
+    data = yaml.safe_load(path.read_text()) if path.exists() else None
+    if not isinstance(data, dict) or "Ac" not in data:
         raise ValueError(f"{model} is a discrete-time model sampled at {plant.Ts} s; ts={ts}")
-    return plant_from_dict({**data, "Ts": ts}, model)
+    return plant_from_dict({**data, "Ts": ts}, str(path))
 
 
 @dataclass(frozen=True)
@@ -343,16 +437,16 @@ class PlantConfig:
     model: str = DEFAULT_PLANT
     ts: float = 0.0
 
-    def plant(self) -> LinearPlant:
+    def plant(self) -> Any:
         return make_plant(self.model, self.ts)
 
 
 PLANT_SETTINGS = settings(
     PlantConfig,
     {
-        "model": "plant model: 'oscillating_masses', a model in prefmpc_plant/models or a YAML "
-        "file",
-        "ts": "sampling time Ts [s]; 0 = the model's own",
+        "model": "the plant: a registered name (oscillating_masses, double_integrator, cartpole, "
+        "planar_quadrotor), a YAML file, or package.module:factory (docs/plants.md)",
+        "ts": "sampling time Ts [s]; 0 = the plant's own",
     },
 )
 """The parameters of every node that needs the plant (shared in graph.yaml under /**)."""

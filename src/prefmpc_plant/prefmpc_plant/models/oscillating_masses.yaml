@@ -3,6 +3,9 @@
 # F1 on mass 1 and F2 on mass 3, y = positions. Continuous model, discretized with zero-order hold.
 # Format: either discrete A, B, C (+ Ts) or continuous Ac, Bc, C, Ts; boxes u_min, u_max,
 # x0_min, x0_max required, x_min, x_max optional (default unbounded); scalars broadcast.
+# Optional: names and units of the states, outputs and inputs (lists, defaults x1.., y1.., u1..
+# and ""), and `defaults:` the learning settings that suit the plant (horizon, n_steps, eps,
+# c0_log10_range; none here: the paper's are the defaults). See docs/plants.md.
 name: oscillating_masses
 Ts: 0.2
 Ac:
@@ -29,3 +32,9 @@ x_min: -.inf
 x_max: .inf
 x0_min: [-0.2, -0.2, -0.2, -0.05, -0.05, -0.05]
 x0_max: [0.2, 0.2, 0.2, 0.05, 0.05, 0.05]
+state_names: [p1, p2, p3, v1, v2, v3]
+state_units: [m, m, m, m/s, m/s, m/s]
+output_names: [p1, p2, p3]
+output_units: [m, m, m]
+input_names: [F1, F2]
+input_units: [N, N]
