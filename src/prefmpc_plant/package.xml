@@ -3,7 +3,7 @@
 <package format="3">
   <name>prefmpc_plant</name>
   <version>0.1.0</version>
-  <description>Linear plant models (the paper's oscillating masses) and the plant simulator node.</description>
+  <description>Plants (linear models, MuJoCo plants, a user's own), the plant registry and the plant simulator node.</description>
   <maintainer email="maintainers@prefmpc.dev">prefmpc maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -9,7 +9,7 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
     include_package_data=True,
-    package_data={PACKAGE: ["py.typed", "models/*.yaml"]},
+    package_data={PACKAGE: ["py.typed", "models/*.yaml", "models/*.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -18,7 +18,7 @@ setup(
     zip_safe=True,
     maintainer="prefmpc maintainers",
     maintainer_email="maintainers@prefmpc.dev",
-    description="Linear plant models (the paper's oscillating masses) and the plant node.",
+    description="Plants (linear models, MuJoCo, a user's own), the plant registry and the plant node.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["plant = prefmpc_plant.plant_node:main"]},
 )

@@ -1,11 +1,14 @@
 """Episodes of a plant: start from x0, advance one step per input, count missed inputs, and keep
-the record of the episode (states, inputs applied, the theta version behind each input).
+the record of the episode (states, inputs applied, the theta version behind each input), and
+the step at which a nonlinear plant left its recoverable region (`left_at`).
 
 The plant node is a thin layer over this; keeping the bookkeeping here makes it testable without
 ROS and keeps the node the only integrator of the dynamics in the graph.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -27,10 +30,13 @@ class EpisodeRunner:
     episode's record holds the input as applied); a non-finite input or one of the wrong size is
     refused with the reason. `total_steps` counts steps over all episodes, so that sim
     time (`total_steps * Ts`) is monotone across episodes. `states`, `inputs` and `versions`
-    hold the episode so far (rows 0..step of states, 0..step-1 of the others).
+    hold the episode so far (rows 0..step of states, 0..step-1 of the others). `left_at` is
+    the first step whose state lies outside the plant's recoverable region (None: inside so
+    far; the plant holds such a state, `prefmpc_plant.nonlinear`). A plant's step that fails
+    raises its `prefmpc_plant.nonlinear.PlantStepError`, the episode unchanged.
     """
 
-    def __init__(self, plant: LinearPlant, default_steps: int) -> None:
+    def __init__(self, plant: Any, default_steps: int) -> None:
         if not 1 <= default_steps <= MAX_STEPS:
             raise EpisodeError(f"n_steps must be in [1, {MAX_STEPS}], got {default_steps}")
         self.plant = plant
@@ -41,6 +47,8 @@ class EpisodeRunner:
         self.missed = 0
         self.total_steps = 0
         self.purpose = ""
+        self.left_at: int | None = None
+        self._watch = not isinstance(plant, LinearPlant)  # a linear plant has no region
         self.states = np.zeros((1, plant.nx))
         self.inputs = np.zeros((0, plant.nu))
         self.versions = np.zeros(0, dtype=np.uint32)
@@ -88,6 +96,7 @@ class EpisodeRunner:
         self.n_steps = n_steps or self.default_steps
         self.missed = 0
         self.purpose = purpose
+        self.left_at = None
         self.states = np.empty((self.n_steps + 1, self.plant.nx))
         self.states[0] = x0
         self.inputs = np.empty((self.n_steps, self.plant.nu))
@@ -111,9 +120,11 @@ class EpisodeRunner:
             raise EpisodeError("no active episode")
         u = self.applied_input(u)
         t = self.step
+        self.states[t + 1] = self.plant.step(self.states[t], u)
         self.inputs[t] = u
         self.versions[t] = theta_version
-        self.states[t + 1] = self.plant.step(self.states[t], u)
+        if self._watch and self.left_at is None and not self.plant.recoverable(self.states[t + 1]):
+            self.left_at = t + 1
         self.step = t + 1
         self.total_steps += 1
         return self.x

@@ -3,6 +3,13 @@
 In lockstep mode it steps when the control for the current step arrives and publishes /clock,
 so a run is as fast as the loop and deterministic; in realtime mode a wall-clock timer steps it
 and a late control counts as missed (the previous input held), as a real actuator would do.
+
+Any plant of the registry runs here (`model`: a name, a YAML file or package.module:factory).
+A nonlinear plant that leaves its recoverable region holds its state for the rest of the episode
+(`prefmpc_plant.nonlinear`); the node says so once on /plant/status (WARN, with the step as
+``left_region_step``), and again in the episode's "done". A step of the plant that fails stops
+the episode with the reason on /plant/status (ERROR) and in the log; the node keeps serving
+resets (the learner reruns the lost episode, then stops with every label kept).
 """
 
 from __future__ import annotations
@@ -23,12 +30,13 @@ from prefmpc_msgs.srv import ResetEpisode
 from prefmpc_plant.episode import EpisodeError, EpisodeRunner
 from prefmpc_plant.messages import episode_message, state_message
 from prefmpc_plant.model import PLANT_SETTINGS, PlantConfig
+from prefmpc_plant.nonlinear import PlantStepError
 
 MODES = ("lockstep", "realtime")
 
 
 class PlantNode(GraphNode):
-    """Simulates a linear plant episode by episode for the MPC and the learner."""
+    """Simulates a plant episode by episode for the MPC and the learner."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("plant", **kwargs)
@@ -89,18 +97,37 @@ class PlantNode(GraphNode):
 
     def report(self, message: str, level: bytes) -> None:
         runner = self.runner
+        values = [
+            KeyValue(key="episode_id", value=str(runner.episode_id)),
+            KeyValue(key="step", value=str(runner.step)),
+            KeyValue(key="missed_controls", value=str(runner.missed)),
+        ]
+        if runner.left_at is not None:
+            values.append(KeyValue(key="left_region_step", value=str(runner.left_at)))
         self.status_pub.publish(
-            DiagnosticStatus(
-                level=level,
-                name="plant",
-                message=message,
-                values=[
-                    KeyValue(key="episode_id", value=str(runner.episode_id)),
-                    KeyValue(key="step", value=str(runner.step)),
-                    KeyValue(key="missed_controls", value=str(runner.missed)),
-                ],
-            )
+            DiagnosticStatus(level=level, name="plant", message=message, values=values)
         )
+
+    def advance(self, step) -> bool:
+        """Run one of the runner's steps (`step()`); False when the plant's step failed, which
+        ends the episode (reported, logged) and leaves the node serving resets."""
+        left = self.runner.left_at
+        try:
+            step()
+        except PlantStepError as exc:
+            self.get_logger().error(f"episode {self.runner.episode_id} stopped: {exc}")
+            self.report(f"plant step failed: {exc}", DiagnosticStatus.ERROR)
+            self.runner.n_steps = self.runner.step  # no more inputs: the episode is lost
+            self.pending = None
+            return False
+        if left is None and self.runner.left_at is not None:
+            message = (
+                f"episode {self.runner.episode_id} left the recoverable region at step "
+                f"{self.runner.left_at}; its state is held to the end"
+            )
+            self.get_logger().info(message)
+            self.report(message, DiagnosticStatus.WARN)
+        return True
 
     def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response):
         try:
@@ -127,15 +154,14 @@ class PlantNode(GraphNode):
             )
             return
         try:
-            if self.mode == "lockstep":
-                runner.advance(vector(msg.u), msg.theta_version)  # checks the input
-            else:
-                self.pending = (runner.applied_input(vector(msg.u)), msg.theta_version)
+            u = runner.applied_input(vector(msg.u))  # checks the input
         except EpisodeError as exc:
             self.get_logger().error(f"control refused: {exc}")
             self.report(f"control refused: {exc}", DiagnosticStatus.ERROR)
             return
-        if self.mode == "lockstep":
+        if self.mode == "realtime":
+            self.pending = (u, msg.theta_version)
+        elif self.advance(lambda: runner.advance(u, msg.theta_version)):
             self.publish_state()
 
     def on_timer(self) -> None:
@@ -143,15 +169,17 @@ class PlantNode(GraphNode):
         if not runner.active:
             return
         if self.pending is None:
-            runner.advance_holding()
+            if not self.advance(runner.advance_holding):
+                return
             self.get_logger().warning(
                 f"episode {runner.episode_id}: no control for step {runner.step - 1}; "
                 f"held the previous input ({runner.missed} missed)"
             )
             self.report("missed control", DiagnosticStatus.WARN)
         else:
-            runner.advance(*self.pending)
-            self.pending = None
+            pending, self.pending = self.pending, None
+            if not self.advance(lambda: runner.advance(*pending)):
+                return
         self.publish_state()
 
 
