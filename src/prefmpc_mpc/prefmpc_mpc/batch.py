@@ -29,6 +29,11 @@ sides), never over members. Each member's law and plant step are evaluated by it
 matmul, so a member's trajectory does not depend on which other members share the batch (up to
 which exact solution is found when the active set is degenerate: the same to round-off).
 
+A nonlinear plant (`prefmpc_plant.nonlinear.NonlinearPlant`, e.g. MuJoCo's) is controlled the
+same way, by the MPC of its linear model; only the step differs: each tick, every member's next
+state comes from the plant's batched step (`step_batch`: one `mujoco.rollout` call for all),
+equal to its step one by one, so the batch equals the per-step loop here too.
+
 Cost: a tick of a member whose shifted set certifies is a gather of its law ((nx+1) x (n+nu)
 doubles, 3.5 KB here) and ~2 (nx+1)(n+nu) flops; the gather is what it waits on. Thetas whose
 active sets rarely repeat (bang-bang plans: a low-rank Q with R -> 0) spend their time in new
@@ -45,6 +50,7 @@ import numpy as np
 from prefmpc_mpc.mpc import DEFAULT_HORIZON, MPC
 from prefmpc_mpc.qp import condensed_qp, prediction_matrices, shift_index
 from prefmpc_mpc.theta import Theta
+from prefmpc_plant.nonlinear import NonlinearPlant
 
 __all__ = ["BatchMPC", "BatchRollout"]
 
@@ -134,7 +140,8 @@ class BatchMPC:
 
     Args:
         plant: a :class:`prefmpc_plant.LinearPlant` without state bounds on x_1..x_{N-1}
-            (then the MPC's QP is a box QP in U).
+            (then the MPC's QP is a box QP in U), or a nonlinear plant whose linear model has
+            none (stepped by its ``step_batch``).
         theta: the objective; validated against (nx, nu).
         horizon: N.
         max_iter: law evaluations per member and tick before the member falls back.
@@ -177,6 +184,7 @@ class BatchMPC:
         self._B = np.asarray(plant.B, dtype=np.float64)
         self._AT = np.ascontiguousarray(self._A.T)
         self._BT = np.ascontiguousarray(self._B.T)
+        self._step_batch = plant.step_batch if isinstance(plant, NonlinearPlant) else None
         self.n = n = N * nu
         Phi, Gamma = prediction_matrices(self._A, self._B, N)
         self._Pd, self._F2 = condensed_qp(Phi, Gamma, theta, N)
@@ -552,9 +560,9 @@ class BatchMPC:
 
     # ------------------------------------------------------------------ rollout
     def rollout(self, x0s: np.ndarray, n_steps: int = 30) -> BatchRollout:
-        """Closed loops x_{i+1} = A x_i + B u_i, u_i = the MPC's clipped first input, from each
-        row of ``x0s`` (B, nx), ``n_steps`` ticks each, every member starting cold (as after
-        ``MPC.reset()``)."""
+        """Closed loops x_{i+1} = A x_i + B u_i (a nonlinear plant: its step), u_i = the MPC's
+        clipped first input, from each row of ``x0s`` (B, nx), ``n_steps`` ticks each, every
+        member starting cold (as after ``MPC.reset()``)."""
         X0 = np.array(x0s, dtype=np.float64, ndmin=2)
         nx, nu, n = self.nx, self.nu, self.n
         if X0.ndim != 2 or X0.shape[1] != nx:
@@ -638,11 +646,14 @@ class BatchMPC:
                     xs[pend, t] = 0.0
             ut = us[:, t]
             np.clip(Z[:, n:], self._u0_lo, self._u0_hi, out=ut)
-            # x @ A.T + u @ B.T as LinearPlant.step, one small product per member (a gemm over
-            # all members would round a row differently depending on the batch size).
-            np.matmul(xs[:, t, None, :], self._AT, out=xa[:, None, :])
-            np.matmul(ut[:, None, :], self._BT, out=xb[:, None, :])
-            np.add(xa, xb, out=xs[:, t + 1])
+            if self._step_batch is not None:  # a nonlinear plant's own step, all at once
+                xs[:, t + 1] = self._step_batch(xs[:, t], ut)
+            else:
+                # x @ A.T + u @ B.T as LinearPlant.step, one small product per member (a gemm
+                # over all members would round a row differently depending on the batch size).
+                np.matmul(xs[:, t, None, :], self._AT, out=xa[:, None, :])
+                np.matmul(ut[:, None, :], self._BT, out=xb[:, None, :])
+                np.add(xa, xb, out=xs[:, t + 1])
             if t + 1 < n_steps:
                 prev = ids
                 ids = self._successors(ids)
