@@ -111,3 +111,51 @@ def test_realtime_holds_the_input_and_counts_missed_controls(ros_context, execut
     assert probe.episodes[0].missed_controls == 4
     assert list(probe.episodes[0].theta_versions) == [0, 0, 0, 0]  # no control: zero input held
     np.testing.assert_array_equal(probe.episodes[0].u, np.zeros(8))
+
+
+def test_a_fallen_pole_holds_its_state_and_is_reported(ros_context, executor):
+    overrides = [Parameter("model", value="cartpole"), Parameter("n_steps", value=40)]
+    executor.add_node(PlantNode(context=ros_context, parameter_overrides=overrides))
+    probe = Probe(ros_context, executor)
+    x0 = [0.0, 0.2, 0.0, 0.2]  # in X0, falling with no force
+    assert probe.call_reset(executor, episode_id=1, x0=x0).accepted
+    for step in range(40):
+        spin_until(executor, lambda n=step + 1: len(probe.states) == n)
+        probe.control.publish(Control(episode_id=1, step=step, u=[0.0], theta_version=1))
+    spin_until(executor, lambda: probe.episodes)
+    x = np.reshape(probe.episodes[0].x, (41, 4))
+    left = [s for s in probe.status if "left the recoverable region" in s.message]
+    assert len(left) == 1
+    step = int({kv.key: kv.value for kv in left[0].values}["left_region_step"])
+    assert abs(x[step, 1]) > 0.8 >= abs(x[step - 1, 1])
+    np.testing.assert_array_equal(x[step:], np.broadcast_to(x[step], x[step:].shape))
+    spin_until(executor, lambda: any("done" in s.message for s in probe.status))
+    done = next(s for s in probe.status if "done" in s.message)
+    assert {kv.key: kv.value for kv in done.values}["left_region_step"] == str(step)
+    assert probe.episodes[0].steps == 40  # the episode keeps its length
+
+
+def test_a_plant_step_that_fails_stops_the_episode_and_the_node_serves_on(ros_context, executor):
+    overrides = [Parameter("model", value="plant_plugins:failing_cart")]
+    overrides.append(Parameter("n_steps", value=20))
+    executor.add_node(PlantNode(context=ros_context, parameter_overrides=overrides))
+    probe = Probe(ros_context, executor)
+    assert probe.call_reset(executor, episode_id=1, x0=[0.5, 0.5]).accepted
+
+    def failed() -> bool:
+        return any(s.level == DiagnosticStatus.ERROR for s in probe.status)
+
+    for step in range(20):  # pushed on, the cart passes 1 m: its step raises
+        spin_until(executor, lambda n=step + 1: len(probe.states) == n or failed())
+        if failed():
+            break
+        probe.control.publish(Control(episode_id=1, step=step, u=[1.0], theta_version=1))
+    spin_until(executor, failed)
+    assert 5 < len(probe.states) < 20
+    error = next(s for s in probe.status if s.level == DiagnosticStatus.ERROR)
+    assert "plant step failed: plant 'cart_with_drag': its step raised FloatingPointError" in (
+        error.message
+    )
+    assert not probe.episodes  # a lost episode: no record
+    again = probe.call_reset(executor, episode_id=2, x0=[0.0, 0.0])
+    assert again.accepted

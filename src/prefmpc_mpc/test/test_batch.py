@@ -285,3 +285,31 @@ def test_rejects_state_bounds_and_bad_inputs(plant):
         bm.rollout(np.zeros((3, 5)), 4)
     with pytest.raises(ValueError, match="finite"):
         bm.rollout(np.full((2, 6), np.nan), 4)
+
+
+@pytest.mark.parametrize("name", ["cartpole", "planar_quadrotor"])
+def test_a_mujoco_plants_batch_equals_its_per_step_loop(name):
+    """The MPC on the linear model, the nonlinear MuJoCo plant stepped by its rollout: the same
+    closed loops as MPC + simulate (its step), members that fall included."""
+    from prefmpc_plant.nonlinear import left_region
+    from prefmpc_plant.registry import plant_by_name
+
+    plant = plant_by_name(name)
+    rng = np.random.default_rng(5)
+    steps, horizon, fell, compared = 40, 20, 0, 0
+    for _ in range(3):
+        theta = random_diagonal_theta(plant.nx, plant.nu, rng, (-2.0, 2.0))
+        x0s = plant.sample_x0(rng, 12) * 3.0  # beyond X0 too: some runs fall
+        batch = BatchMPC(plant, theta, horizon).rollout(x0s, steps)
+        mpc = _RecordingMPC(plant, theta, horizon)
+        for i, x0 in enumerate(x0s):
+            mpc.ticks = []
+            traj = simulate(plant, mpc, x0, steps)
+            if all(mpc.ticks) and batch.certified[i]:
+                np.testing.assert_allclose(batch.x[i], traj.x, atol=1e-8)
+                np.testing.assert_allclose(batch.u[i], traj.u, atol=1e-8)
+                compared += 1
+            fell += left_region(plant, batch.x[i]) is not None
+    assert compared >= 30
+    if name == "cartpole":
+        assert fell > 0  # a fallen pole is one of the compared outcomes
