@@ -35,6 +35,7 @@ from prefmpc_human.frontends import InboxAnswer, LabelView
 from prefmpc_human.messages import (
     choice_name,
     fill_response,
+    left_region_step,
     pending_set_message,
     plot_series,
     trajectory_record,
@@ -91,9 +92,17 @@ class HumanNode(GraphNode):
         self.remind_after = p(
             "remind_after", 300.0, _read_only("log queries waiting longer [s]; 0 = never")
         ).value
-        plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
+        self.plant = plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         self.C = np.asarray(plant.C, dtype=float)
         self.u_box = (np.asarray(plant.u_min).tolist(), np.asarray(plant.u_max).tolist())
+        self.labels = {  # what the page calls each output and input: [name, unit]
+            "outputs": [
+                list(pair) for pair in zip(plant.output_names, plant.output_units, strict=True)
+            ],
+            "inputs": [
+                list(pair) for pair in zip(plant.input_names, plant.input_units, strict=True)
+            ],
+        }
         self.store = PendingStore(Path(path))
         self.waiting: dict[str, list[Future]] = {}
         self.status: dict[str, Any] | None = None
@@ -254,6 +263,7 @@ class HumanNode(GraphNode):
                 current[side] = {
                     "controller": record["controller"],
                     "theta_version": record["theta_version"],
+                    "left_region_step": left_region_step(record, self.plant),
                     **plot_series(record, self.C),
                 }
         answered = list(self.store.answered.values())[-ANSWERED_SHOWN:][::-1]
@@ -271,6 +281,7 @@ class HumanNode(GraphNode):
                 "budget": self.budget,
             },
             "eps": self.eps,
+            **self.labels,
             "u_min": self.u_box[0],
             "u_max": self.u_box[1],
             "status": self.status,

@@ -11,6 +11,7 @@ from prefmpc_human.pending import CHOICES, Answer, Query
 from prefmpc_msgs.msg import PendingQuery, PendingSet
 from prefmpc_msgs.msg import Trajectory as TrajectoryMsg
 from prefmpc_msgs.srv import Compare
+from prefmpc_plant.nonlinear import left_region
 
 PREFERRED = {
     "first": Compare.Response.PREFER_FIRST,
@@ -75,6 +76,12 @@ def fill_response(response: Compare.Response, answer: Answer) -> Compare.Respons
 def choice_name(choice: int) -> str:
     """The store's name of an Answer.srv choice constant; an unknown number stays visible."""
     return CHOICES[choice] if 0 <= choice < len(CHOICES) else str(choice)
+
+
+def left_region_step(record: dict[str, Any], plant: Any) -> int | None:
+    """The step at which the run left the plant's recoverable region (a fallen pole), or None."""
+    x = np.asarray(record["x"], dtype=float).reshape(record["steps"] + 1, record["nx"])
+    return left_region(plant, x)
 
 
 def plot_series(record: dict[str, Any], C: np.ndarray) -> dict[str, list]:

@@ -6,14 +6,23 @@ let current = null;
 const TOKEN = new URLSearchParams(location.search).get("token");
 const TOKEN_QUERY = TOKEN ? `?token=${encodeURIComponent(TOKEN)}` : "";
 
-function traces(series, t0, kind) {
+function traces(series, t0, kind, labels) {
+  // labels: [name, unit] of each output or input, from the plant
   return series.map((values, i) => ({
     x: values.map((_, k) => k + t0),
     y: values,
-    name: `${kind}${i + 1}`,
+    name: labels && labels[i] ? labels[i][0] + (labels[i][1] ? ` [${labels[i][1]}]` : "")
+                              : `${kind}${i + 1}`,
     mode: "lines",
     line: kind === "u" ? { shape: "hv" } : {},
   }));
+}
+
+function leftRegion(step) {
+  // where a nonlinear plant left its recoverable region (its state held from there on)
+  return step === null || step === undefined ? [] : [{
+    type: "line", xref: "x", yref: "paper", x0: step, x1: step, y0: 0, y1: 1,
+    line: { width: 2, color: "#c33" } }];
 }
 
 function band(lo, hi, dash) {
@@ -38,13 +47,15 @@ function plot(div, data, title, shapes, yrange) {
 }
 
 function showTrajectory(side, traj, state) {
+  const fell = traj.left_region_step;
   document.getElementById(`${side}-name`).textContent =
-    `${traj.controller} (theta v${traj.theta_version})`;
+    `${traj.controller} (theta v${traj.theta_version})` +
+    (fell === null || fell === undefined ? "" : `: left the recoverable region at step ${fell}`);
   const eps = state.eps, lo = Math.min(...state.u_min), hi = Math.max(...state.u_max);
-  plot(`${side}-y`, traces(traj.y, 0, "y"), "positions y = C x", [band(-eps, eps)],
-       range(state.current, "y", -eps, eps));
-  plot(`${side}-u`, traces(traj.u, 0, "u"), "inputs u", [band(lo, hi, true)],
-       range(state.current, "u", lo, hi));
+  plot(`${side}-y`, traces(traj.y, 0, "y", state.outputs), "outputs y = C x",
+       [band(-eps, eps), ...leftRegion(fell)], range(state.current, "y", -eps, eps));
+  plot(`${side}-u`, traces(traj.u, 0, "u", state.inputs), "inputs u",
+       [band(lo, hi, true), ...leftRegion(fell)], range(state.current, "u", lo, hi));
 }
 
 function fixed(value, digits) {
