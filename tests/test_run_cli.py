@@ -147,3 +147,44 @@ def test_the_oracle_is_chosen_by_name_or_import_path_with_its_options():
     help_text = build_parser(["run"])._subparsers._actions[1].choices["run"].format_help()
     assert "deadline" in help_text
     assert "output_settling" in help_text
+def test_the_plant_is_every_nodes_and_brings_its_learning_defaults(tmp_path):
+    """--plant sets the shared model; the plant's defaults fill what the user did not set (a
+    flag, --set, their own parameter file), shared values for every node."""
+    from prefmpc_bringup.run_cli import overrides, with_plant_defaults
+
+    args = parse("--plant", "cartpole", "--horizon", "25")
+    assert with_plant_defaults(args, overrides(args)) == {
+        "/**": {"model": "cartpole", "horizon": 25, "n_steps": 60, "eps": 0.05},
+        "learner": {"c0_log10_range": [-2.0, 2.0]},
+    }
+    args = parse("--set", "model=planar_quadrotor", "--set", "learner.c0_log10_range=[-1, 1]")
+    assert with_plant_defaults(args, overrides(args)) == {
+        "/**": {"model": "planar_quadrotor", "horizon": 20, "n_steps": 60, "eps": 0.05},
+        "learner": {"c0_log10_range": [-1, 1]},
+    }
+    own = tmp_path / "own.yaml"
+    own.write_text("/**:\n  ros__parameters:\n    model: cartpole\n    horizon: 30\n")
+    args = parse("--params", str(own))
+    assert with_plant_defaults(args, overrides(args)) == {  # the file's horizon stays
+        "/**": {"n_steps": 60, "eps": 0.05},
+        "learner": {"c0_log10_range": [-2.0, 2.0]},
+    }
+    assert with_plant_defaults(parse(), {}) == {}  # the masses: the defaults are theirs
+
+
+def test_a_bad_plant_stops_the_run_before_any_node_starts(tmp_path, capsys):
+    assert main(["run", "--plant", "pendulum", "--out", str(tmp_path / "out")]) == 2
+    assert "prefmpc run: unknown plant 'pendulum'" in capsys.readouterr().err
+    assert main(["run", "--plant", "no_module:make", "--out", str(tmp_path / "out")]) == 2
+    assert "plant 'no_module:make': cannot import" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "run.json").exists()
+
+
+def test_an_external_plant_starts_no_plant_node(tmp_path):
+    from prefmpc_bringup.graph_run import RunSettings
+
+    assert "plant" in RunSettings(out=tmp_path).nodes
+    assert RunSettings(out=tmp_path, external_plant=True).nodes == [
+        "mpc", "oracle", "recorder", "learner"
+    ]  # fmt: skip
+    assert parse("--external-plant").external_plant

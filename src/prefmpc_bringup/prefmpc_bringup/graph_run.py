@@ -77,6 +77,9 @@ class RunSettings:
     max_restarts: int = 3
     """--processes: restarts of each node in a run (a learner only when killed by a signal, then
     with ``resume``); one more exit ends the run with the reason. 0: the first exit does."""
+    external_plant: bool = False
+    """Start no plant node: a process of the user's serves the plant's topics and reset
+    (docs/plants.md); the other nodes are the same."""
     parameter_services: bool = False
     """One-process mode: give each node rclpy's six parameter services (``ros2 param``) and its
     type-description service (``~/get_type_description``). Off by default: the nodes read their
@@ -87,7 +90,7 @@ class RunSettings:
 
     @property
     def nodes(self) -> list[str]:
-        names = ["plant", "mpc", self.labeler]
+        names = ["mpc", self.labeler] if self.external_plant else ["plant", "mpc", self.labeler]
         return [*names, "recorder", "learner"] if self.record else [*names, "learner"]
 
     def parameters(self, node: str) -> dict[str, Any]:

@@ -18,10 +18,12 @@ from prefmpc_bringup.params_file import ALL_NODES, check_renamed, default_params
 from prefmpc_common.config import add_flags, given
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, FLAGS, GRAPH_STRATEGIES
 from prefmpc_learner.registries import LABELLERS
+from prefmpc_plant.model import DEFAULT_PLANT
+from prefmpc_plant.registry import PLANTS, PlantError, plant_by_name
 
 RUN_FILE = "run.json"  # the options of a run, for --resume
 SAVED = ("processes", "params", "labeler", "no_record", "executor", "parameter_services",
-         "max_restarts")  # fmt: skip
+         "max_restarts", "external_plant")  # fmt: skip
 """The options of `prefmpc run` that run.json keeps beside the parameter overrides."""
 
 
@@ -30,6 +32,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--strategy",
         help=f"the learner's strategy: {', '.join(GRAPH_STRATEGIES)} or an import path "
         f"package.module:Strategy [{DEFAULT_STRATEGY}]",
+    )
+    parser.add_argument(
+        "--plant",
+        metavar="NAME|FILE|MODULE:FACTORY",
+        help=f"the plant, for every node: {PLANTS.help()}; a YAML file of a linear model; or "
+        "a factory of your own, package.module:factory (docs/plants.md). Its learning defaults "
+        "(horizon, n_steps, eps, c0_log10_range) apply unless you set them "
+        f"[{DEFAULT_PLANT}]",
+    )
+    parser.add_argument(
+        "--external-plant",
+        action="store_true",
+        help="start no plant node: the plant is a process of yours (a simulator, a robot) "
+        "behind /plant/state, /plant/reset and /plant/episode (docs/plants.md); --plant names "
+        "its model for the MPC, the learner and the labellers",
     )
     parser.add_argument(
         "--out", type=Path, help="results folder, new or empty (default: out/run-<date>-<time>)"
@@ -128,6 +145,8 @@ def overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         result.setdefault("oracle", {})["labeller_options"] = args.oracle_options
     if args.strategy:
         result["learner"] = {"strategy": args.strategy}
+    if args.plant:
+        result[ALL_NODES] = {"model": args.plant}
     for name, value in given(args, AL_SETTINGS).items():
         result.setdefault(ALL_NODES if name in everywhere else "learner", {})[name] = value
     for item in args.set:
@@ -143,6 +162,33 @@ def overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
                 f"use --set {param}=VALUE"
             )
         result.setdefault(node, {})[param] = yaml.safe_load(value)
+    return result
+
+
+def with_plant_defaults(
+    args: argparse.Namespace, run_overrides: dict[str, dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
+    """The overrides with the plant's learning defaults (`prefmpc_plant.model.LEARNING_DEFAULTS`)
+    for what the user did not set (a flag, --set, their --params file): a shared value for
+    every node, the others the learner's. PlantError with the reason for a plant that cannot
+    be used (`main` says it before any node starts)."""
+    params = args.params or default_params_file()
+    found = sections(params)
+    model = str(
+        run_overrides.get(ALL_NODES, {}).get("model")
+        or found.get(ALL_NODES, {}).get("model")
+        or DEFAULT_PLANT
+    )
+    plant = plant_by_name(model)
+    chosen = {name for values in run_overrides.values() for name in values}
+    if args.params:
+        chosen |= {name for values in found.values() for name in values}
+    shared = set(sections(default_params_file()).get(ALL_NODES, {}))
+    result = {node: dict(values) for node, values in run_overrides.items()}
+    for name, value in plant.defaults.items():
+        if name not in chosen:
+            node = ALL_NODES if name in shared else "learner"
+            result.setdefault(node, {})[name] = list(value) if isinstance(value, tuple) else value
     return result
 
 
@@ -242,7 +288,13 @@ def main(args: argparse.Namespace) -> int:
     if (problem := unwritable(out)) is not None:
         print(f"prefmpc run: cannot write to {out}: {problem}", file=sys.stderr)
         return 2
-    run_overrides = overrides(args) if args.resume is None else saved_overrides
+    try:
+        run_overrides = (
+            with_plant_defaults(args, overrides(args)) if args.resume is None else saved_overrides
+        )
+    except PlantError as exc:
+        print(f"prefmpc run: {exc}", file=sys.stderr)
+        return 2
     settings = RunSettings(
         out=out,
         overrides=json.loads(json.dumps(run_overrides)),  # a copy: run.json keeps the user's
@@ -251,6 +303,7 @@ def main(args: argparse.Namespace) -> int:
         labeler=args.labeler,
         parameter_services=args.parameter_services,
         max_restarts=args.max_restarts,
+        external_plant=args.external_plant,
     )
     if args.params:
         settings.params_file = args.params
@@ -272,6 +325,8 @@ def main(args: argparse.Namespace) -> int:
     )
     if args.labeler == "human":
         print(f"labelling page: {page_url(settings)}  (or: prefmpc label --list)", flush=True)
+    if args.external_plant:
+        print("no plant node (--external-plant): waiting for yours on /plant/reset", flush=True)
     recording = settings.parameters("recorder").get("output", settings.bag)  # (before restarts)
     start = time.monotonic()
     run = run_in_processes if args.processes else run_in_process
