@@ -18,7 +18,7 @@ setup(
     zip_safe=True,
     maintainer="prefmpc maintainers",
     maintainer_email="maintainers@prefmpc.dev",
-    description="Plants (linear models, MuJoCo, a user's own), the plant registry and the plant node.",
+    description="Plants (linear, MuJoCo, a user's own), the plant registry and the plant node.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["plant = prefmpc_plant.plant_node:main"]},
 )
