@@ -23,6 +23,9 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   spawn, each in a fresh process of its own; 2 and 4 seeds with ``--quick``) vs the same seeds
   sequentially, estimated as the sum of the per-seed wall times the workers measured; and the
   peak memory of the larger one.
+* ``plants``: per built-in plant (the cart-pole, the quadrotor, ...) the MPC tick and the
+  closed-loop steps/s, per step and batched, each beside the masses' of the same run
+  (`bench_plants.bench_plants`).
 * ``graph``: closed-loop lockstep ticks/s through the ROS 2 graph, in one process (default and
   events executor) and one process per node, beside a bare rclpy ping-pong and the direct
   simulation (`bench_graph.run`, each figure in a fresh process, in a private ROS domain).
@@ -45,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_mpc
 from timing import Figure, blas_info, table, timed
 
-SECTIONS = ("mpc", "loop", "batch", "train", "iteration", "seed", "seeds", "graph")
+SECTIONS = ("mpc", "loop", "batch", "plants", "train", "iteration", "seed", "seeds", "graph")
 
 
 def section_mpc(raw: dict[str, Any], quick: bool) -> list[Figure]:
@@ -147,6 +150,14 @@ def section_batch(raw: dict[str, Any], quick: bool) -> list[Figure]:
     r = bench_batch.bench_batch(quick=quick)
     raw["batch"] = r
     return bench_batch.figures(r)
+
+
+def section_plants(raw: dict[str, Any], quick: bool) -> list[Figure]:
+    import bench_plants
+
+    r = bench_plants.bench_plants(quick=quick)
+    raw["plants"] = r
+    return bench_plants.figures(r)
 
 
 def section_train(raw: dict[str, Any], quick: bool) -> list[Figure]:
