@@ -69,7 +69,8 @@ class MujocoPlant(NonlinearPlant):
         substeps: MuJoCo timesteps per control period (Ts = substeps x the model's timestep).
         outputs: the states that are outputs (y = C x selects them), by name.
         x0_max, x0_min: the box X0 of initial states (x0_min default -x0_max).
-        region_min, region_max: the recoverable region (region_min default -region_max).
+        region_min, region_max: the recoverable region (region_min default -region_max), on
+            the positions only (+-inf for the rates): a plant that left it rests there.
         name: the plant's name (default: the MJCF model's).
         qpos_op, ctrl_op: the operating point (default zeros); must be an equilibrium.
         u_min, u_max: the input box (default: the actuators' ctrlrange, less ctrl_op).
@@ -181,12 +182,22 @@ class MujocoPlant(NonlinearPlant):
             region_min=-region_max if region_min is None else region_min,
             region_max=region_max,
         )
+        if np.isfinite(self.region_min[nq:]).any() or np.isfinite(self.region_max[nq:]).any():
+            raise ValueError(
+                f"plant {label!r}: its region bounds positions only (a plant that left it is "
+                "held at rest there; give +-inf for the rates)"
+            )
         rest = self.dynamics(np.zeros(2 * nq), np.zeros(nu))
         if np.max(np.abs(rest)) > 1e-9:
             raise ValueError(
                 f"plant {label!r}: the operating point is no equilibrium: one period from it "
                 f"ends at {np.array2string(rest, precision=4)}"
             )
+
+    def at_rest(self, x: np.ndarray) -> np.ndarray:
+        """Where it left the region, at rest: the positions kept, the velocities zero."""
+        x[..., self.mj_model.nq :] = 0.0
+        return x
 
     @staticmethod
     def _actuator_unit(mj: Any, actuator: Any, kinds: list[str]) -> str:

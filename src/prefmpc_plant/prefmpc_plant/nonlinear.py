@@ -6,12 +6,13 @@ predicts with, the boxes, X0 and the names. States and inputs are deviations fro
 point, so that the MPC regulates to x = 0, u = 0, which must be an equilibrium.
 
 The recoverable region is a box on the states (``region_min``, ``region_max``; +-inf: no bound),
-e.g. a pole within 0.8 rad of upright. A state outside it is absorbing: `step` holds it for the
-rest of the episode, the applied inputs are recorded as they came. So a fallen pole is an
-outcome of the plant itself, the same in every path (the graph's plant node, `simulate`, the
-batched closed loop), never a crash: the trajectory keeps its length, stays finite, and shows
-where the plant left (`left_region`); a labeller sees a run that never settles, the page marks
-the step.
+e.g. a pole within 0.8 rad of upright. Leaving it is absorbing: the step that leaves it ends in
+the plant at rest there (`at_rest`: a mechanical plant keeps its positions, its velocities are
+zero: the pole lies where it fell), and `step` holds that state for the rest of the episode;
+the applied inputs are recorded as they came. So a fallen pole is an outcome of the plant
+itself, the same in every path (the graph's plant node, `simulate`, the batched closed loop),
+never a crash: the trajectory keeps its length, stays finite, and shows where the plant left
+(`left_region`); a labeller sees a run that never settles, the page marks the step.
 
 `step` is the checked entry point: it calls `dynamics` (or `dynamics_batch`) and turns an
 exception, a wrong shape or a non-finite value into a `PlantStepError` that names the plant,
@@ -103,6 +104,11 @@ class NonlinearPlant:
         x = np.asarray(x, dtype=np.float64)
         return np.all((x >= self.region_min) & (x <= self.region_max), axis=-1)
 
+    def at_rest(self, x: np.ndarray) -> np.ndarray:
+        """The state (..., nx) in which a plant that left its region at x is held: x itself
+        by default; a subclass may stop its motion (it must stay outside the region)."""
+        return x
+
     # ---- dynamics: what a subclass implements -----------------------------------------------
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x(t + Ts) from x (nx,) with u (nu,) held over the period; the subclass's."""
@@ -126,7 +132,7 @@ class NonlinearPlant:
             raise PlantStepError(self._where(x, u, f"raised {exc!r}")) from exc
         if out.shape != (self.nx,) or not np.isfinite(out).all():
             raise PlantStepError(self._where(x, u, self._garbage(out, (self.nx,))))
-        return out
+        return out if self.recoverable(out) else self._rest(out[None])[0]
 
     def step_batch(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """`step` of every row of X (B, nx) with U (B, nu), the members in the region stepped
@@ -150,8 +156,21 @@ class NonlinearPlant:
         if not finite.all():
             row = int(np.argmin(finite))
             raise PlantStepError(self._where(Xl[row], Ul[row], self._garbage(new[row], ())))
+        left = ~self.recoverable(new)
+        if left.any():
+            new[left] = self._rest(new[left])
         out[live] = new
         return out
+
+    def _rest(self, X: np.ndarray) -> np.ndarray:
+        """`at_rest` of the states X (k, nx) that left the region, checked to stay outside."""
+        rest = np.array(self.at_rest(X.copy()), dtype=np.float64)
+        if rest.shape != X.shape or not np.isfinite(rest).all() or self.recoverable(rest).any():
+            raise PlantStepError(
+                f"plant {self.name!r}: at_rest must give finite states outside the region, "
+                f"got {np.array2string(rest[0], precision=4)} from {X[0]}"
+            )
+        return rest
 
     def _where(self, x: np.ndarray, u: Any, what: str, *, together: bool = False) -> str:
         x = np.atleast_2d(x)

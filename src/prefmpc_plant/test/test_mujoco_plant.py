@@ -90,11 +90,11 @@ def test_a_fallen_pole_is_held_and_located():
     assert k is not None
     assert 0 < k < 40
     assert abs(states[k, 1]) > 0.8 >= abs(states[k - 1, 1])
+    np.testing.assert_array_equal(states[k, 2:], 0.0)  # at rest where it fell
     np.testing.assert_array_equal(states[k:], np.broadcast_to(states[k], states[k:].shape))
     assert left_region(plant, states[:k]) is None
-    batch = plant.step_batch(np.stack([states[k], states[0]]), np.zeros((2, 1)))
-    np.testing.assert_array_equal(batch[0], states[k])  # held in the batch too
-    np.testing.assert_array_equal(batch[1], states[1])
+    batch = plant.step_batch(np.stack([states[k], states[0], states[k - 1]]), np.zeros((3, 1)))
+    np.testing.assert_array_equal(batch, states[[k, 1, k]])  # the same in the batch
 
 
 def test_names_units_and_boxes_come_from_the_mjcf():
