@@ -154,7 +154,7 @@ def test_the_plant_is_every_nodes_and_brings_its_learning_defaults(tmp_path):
 
     args = parse("--plant", "cartpole", "--horizon", "25")
     assert with_plant_defaults(args, overrides(args)) == {
-        "/**": {"model": "cartpole", "horizon": 25, "n_steps": 60, "eps": 0.05},
+        "/**": {"model": "cartpole", "horizon": 25, "n_steps": 40, "eps": 0.05},
         "learner": {"c0_log10_range": [-2.0, 2.0]},
     }
     args = parse("--set", "model=planar_quadrotor", "--set", "learner.c0_log10_range=[-1, 1]")
@@ -166,7 +166,7 @@ def test_the_plant_is_every_nodes_and_brings_its_learning_defaults(tmp_path):
     own.write_text("/**:\n  ros__parameters:\n    model: cartpole\n    horizon: 30\n")
     args = parse("--params", str(own))
     assert with_plant_defaults(args, overrides(args)) == {  # the file's horizon stays
-        "/**": {"n_steps": 60, "eps": 0.05},
+        "/**": {"n_steps": 40, "eps": 0.05},
         "learner": {"c0_log10_range": [-2.0, 2.0]},
     }
     assert with_plant_defaults(parse(), {}) == {}  # the masses: the defaults are theirs

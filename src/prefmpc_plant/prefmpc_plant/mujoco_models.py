@@ -19,18 +19,19 @@ INF = np.inf
 
 def cartpole(threads: int = 1) -> MujocoPlant:
     """The cart-pole balanced upright: x = (cart [m], pole [rad], their rates), u = the force
-    on the cart, |F| <= 10 N; y = (cart, pole). Ts = 0.05 s (two 25 ms timesteps): the pole
-    falls with a time constant of 0.19 s (its linearization's unstable pole, 5.2 /s), so the
-    MPC acts about four times per time constant. X0: cart within 0.5 m of the centre, pole
-    within 0.2 rad of upright, rates within 0.2. Recoverable: the cart within 2 m (the
-    track) and the pole within 0.8 rad of upright; beyond, the episode holds its state."""
+    on the cart, |F| <= 10 N; y = (cart, pole). Ts = 0.1 s (four 25 ms timesteps): the pole
+    falls with a time constant of 0.19 s (its linearization's unstable pole, 5.2 /s), and a
+    10 Hz MPC holds it; at 0.05 s most C^0 controllers were too slow to settle in the steps
+    an episode can afford (docs/plants.md). X0: cart within 0.5 m of the centre, pole within
+    0.2 rad of upright, rates within 0.2. Recoverable: the cart within 2 m (the track) and the
+    pole within 0.8 rad of upright; beyond, the plant rests where it left."""
     return MujocoPlant(
         MODELS_DIR / "cartpole.xml",
-        substeps=2,
+        substeps=4,
         outputs=("cart", "pole"),
         x0_max=[0.5, 0.2, 0.2, 0.2],
         region_max=[2.0, 0.8, INF, INF],
-        defaults={"horizon": 20, "n_steps": 60, "eps": 0.05, "c0_log10_range": (-2.0, 2.0)},
+        defaults={"horizon": 20, "n_steps": 40, "eps": 0.05, "c0_log10_range": (-2.0, 2.0)},
         threads=threads,
     )
 

@@ -34,7 +34,7 @@ def jacobians(plant, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_the_mpc_model_is_the_derivative_of_the_whole_period(plant):
-    assert plant.substeps == 2  # the period is several MuJoCo timesteps: composed, not one
+    assert plant.substeps > 1  # the period is several MuJoCo timesteps: composed, not one
     A, B = jacobians(plant)
     np.testing.assert_allclose(plant.A, A, atol=1e-8)
     np.testing.assert_allclose(plant.B, B, atol=1e-8)
@@ -43,7 +43,7 @@ def test_the_mpc_model_is_the_derivative_of_the_whole_period(plant):
     assert np.abs(one.A - plant.A).max() > 1e-3  # one timestep's model is another model
 
 
-@pytest.mark.parametrize("ts", [0.075, 0.1])
+@pytest.mark.parametrize("ts", [0.05, 0.075])
 def test_another_period_is_linearized_over_its_own_substeps(ts):
     plant = cartpole().with_period(ts)
     assert (plant.Ts, plant.substeps) == (pytest.approx(ts), round(ts / 0.025))

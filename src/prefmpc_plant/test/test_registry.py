@@ -34,7 +34,7 @@ def test_every_built_in_is_registered_and_loads_checked():
 def test_resampling_keeps_to_what_each_plant_can_do():
     assert make_plant("oscillating_masses", 0.1).Ts == 0.1
     assert make_plant("double_integrator", 0.1).Ts == 0.1  # continuous YAML model
-    assert make_plant("cartpole", 0.1).substeps == 4
+    assert make_plant("cartpole", 0.2).substeps == 8
     with pytest.raises(PlantError, match=r"cartpole.*not a whole number"):
         make_plant("cartpole", 0.06)
 
