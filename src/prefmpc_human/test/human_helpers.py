@@ -32,6 +32,39 @@ def trajectory(seed: int, controller: str) -> Trajectory:
     )  # fmt: skip
 
 
+def cartpole_request(query_id: str) -> Compare.Request:
+    """Two cart-pole runs from one state: no force (the pole falls, then rests where it left the
+    recoverable region) and an LQR of the MPC's model that keeps it up."""
+    import scipy.linalg
+
+    from prefmpc_plant.registry import plant_by_name
+
+    plant = plant_by_name("cartpole")
+    A, B = plant.A, plant.B
+    P = scipy.linalg.solve_discrete_are(A, B, np.eye(4), np.eye(1))
+    K = -np.linalg.solve(1.0 + B.T @ P @ B, B.T @ P @ A)
+    x0 = [0.0, 0.2, 0.0, 0.2]
+    runs = []
+    for name, gain in (("no_force", np.zeros((1, 4))), ("lqr", K)):
+        x, u = [np.array(x0)], []
+        for _ in range(30):
+            u.append(np.clip(gain @ x[-1], plant.u_min, plant.u_max))
+            x.append(plant.step(x[-1], u[-1]))
+        runs.append(
+            Trajectory(
+                nx=4,
+                nu=1,
+                steps=30,
+                x=np.ravel(x).tolist(),
+                u=np.ravel(u).tolist(),
+                x0=x0,
+                controller=name,
+                theta_version=1,
+            )
+        )
+    return Compare.Request(query_id=query_id, first=runs[0], second=runs[1])
+
+
 def compare_request(query_id: str, seed: int = 1) -> Compare.Request:
     return Compare.Request(
         query_id=query_id, first=trajectory(seed, "c_a"), second=trajectory(seed + 100, "c_b")

@@ -8,7 +8,7 @@ import time
 import pytest
 from rclpy.node import Node
 
-from human_helpers import Learner, compare_request, human_node
+from human_helpers import Learner, cartpole_request, compare_request, human_node
 from prefmpc_common import names, qos
 from prefmpc_msgs.msg import PendingSet
 from prefmpc_msgs.srv import Answer, Compare
@@ -179,41 +179,12 @@ def test_the_page_names_each_output_and_input_and_marks_a_fallen_run(executor, r
                                                                      tmp_path):  # fmt: skip
     """Any plant: the page gets its outputs' and inputs' names and units, and the step where a
     run left the recoverable region (a fallen pole), from the plant."""
-    import numpy as np
-    import scipy.linalg
-
-    from prefmpc_msgs.msg import Trajectory
-    from prefmpc_plant.registry import plant_by_name
-
-    plant = plant_by_name("cartpole")
     human = human_node(ros_context, tmp_path / "q.jsonl", model="cartpole")
     learner = Learner(ros_context)
     for node in (human, learner):
         executor.add_node(node)
     spin_until(executor, lambda: learner.compare.service_is_ready())
-    A, B = plant.A, plant.B
-    P = scipy.linalg.solve_discrete_are(A, B, np.eye(4), np.eye(1))
-    K = -np.linalg.solve(1.0 + B.T @ P @ B, B.T @ P @ A)  # an LQR that balances the pole
-    x0 = [0.0, 0.2, 0.0, 0.2]
-    runs = []
-    for gain in (np.zeros((1, 4)), K):  # no force: the pole falls; the LQR: it stays up
-        x, u = [np.array(x0)], []
-        for _ in range(30):
-            u.append(np.clip(gain @ x[-1], plant.u_min, plant.u_max))
-            x.append(plant.step(x[-1], u[-1]))
-        runs.append(
-            Trajectory(
-                nx=4,
-                nu=1,
-                steps=30,
-                x=np.ravel(x).tolist(),
-                u=np.ravel(u).tolist(),
-                x0=x0,
-                controller="c",
-                theta_version=1,
-            )
-        )
-    learner.compare.call_async(Compare.Request(query_id="q", first=runs[0], second=runs[1]))
+    learner.compare.call_async(cartpole_request("q"))
     spin_until(executor, lambda: "q" in human.store.pending)
     state = human.page_state()
     assert state["outputs"] == [["cart", "m"], ["pole", "rad"]]

@@ -14,7 +14,7 @@ from selenium.webdriver.common.by import By
 from selenium.webdriver.support import expected_conditions as ec
 from selenium.webdriver.support.ui import WebDriverWait
 
-from human_helpers import Learner, Spinner, human_node
+from human_helpers import Learner, Spinner, cartpole_request, human_node
 from prefmpc_msgs.srv import Compare
 from ros_helpers import spin_until
 
@@ -123,3 +123,32 @@ def test_with_a_token_the_page_works_and_without_it_shows_nothing(
         Compare.Response.PREFER_FIRST,
         "human:web",
     )
+
+
+def test_the_page_shows_the_plants_names_units_and_where_a_run_fell(
+    executor, ros_context, tmp_path, browser
+):
+    human = human_node(ros_context, tmp_path / "q.jsonl", web=True, model="cartpole")
+    learner = Learner(ros_context)
+    executor.add_node(human)
+    executor.add_node(learner)
+    spin_until(executor, learner.compare.service_is_ready)
+    learner.compare.call_async(cartpole_request("cp-q1"))
+    spin_until(executor, lambda: "cp-q1" in human.store.pending)
+    fell = human.page_state()["current"]["first"]["left_region_step"]
+
+    with Spinner(executor):
+        browser.get(human.url)
+        wait = WebDriverWait(browser, 20)
+        wait.until(ec.text_to_be_present_in_element((By.ID, "query-id"), "cp-q1"))
+        for plot in ("first-y", "first-u", "second-y", "second-u"):
+            wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, f"#{plot} .main-svg")))
+        legend = browser.find_element(By.ID, "first-y").text
+        assert "cart [m]" in legend
+        assert "pole [rad]" in legend
+        assert "force [N]" in browser.find_element(By.ID, "second-u").text
+        name = browser.find_element(By.ID, "first-name").text
+        assert f"left the recoverable region at step {fell}" in name
+        assert "left the recoverable region" not in browser.find_element(By.ID, "second-name").text
+        ARTIFACTS.mkdir(exist_ok=True)
+        assert browser.save_screenshot(str(ARTIFACTS / "human_page_cartpole.png"))
