@@ -134,6 +134,8 @@ class MujocoPlant(NonlinearPlant):
         mj.mj_forward(m, self._data)
         self._template = np.empty(self._nstate)
         mj.mj_getState(m, self._data, self._template, self._state_spec)
+        self._state = self._template.copy()  # `dynamics`' state: the template, x written in
+        self._mj = mj
         A, B = linearize(m, self._data, self.substeps)
 
         joints = [m.joint(j) for j in range(m.njnt)]
@@ -215,6 +217,7 @@ class MujocoPlant(NonlinearPlant):
             )
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
+        new._state = self._template.copy()
         new.substeps = n
         A, B = linearize(self.mj_model, self._data, n)
         from dataclasses import replace
@@ -236,10 +239,13 @@ class MujocoPlant(NonlinearPlant):
         return np.concatenate([qpos, S[:, self._qvel_at : self._qvel_at + nq]], axis=1)
 
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One period of MuJoCo from x with u held: ``substeps`` calls of mj_step."""
-        mj = _mujoco()
-        m, d = self.mj_model, self._data
-        mj.mj_setState(m, d, self._states(np.asarray(x, dtype=float)[None])[0], self._state_spec)
+        """One period of MuJoCo from x with u held: ``substeps`` calls of mj_step, from the
+        state `_states` would give (only its qpos and qvel are written)."""
+        mj, m, d, state = self._mj, self.mj_model, self._data, self._state
+        nq = m.nq
+        state[self._qpos_at : self._qpos_at + nq] = x[:nq] + self.qpos_op
+        state[self._qvel_at : self._qvel_at + nq] = x[nq:]
+        mj.mj_setState(m, d, state, self._state_spec)
         d.qacc_warmstart[:] = 0.0
         d.ctrl[:] = np.asarray(u, dtype=float) + self.ctrl_op
         mj.mj_step(m, d, nstep=self.substeps)

@@ -73,6 +73,7 @@ class NonlinearPlant:
         lo.setflags(write=False)
         hi.setflags(write=False)
         self.region_min, self.region_max = lo, hi
+        self._bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
         if defaults is None:
             self.defaults = model.defaults
         else:
@@ -104,6 +105,12 @@ class NonlinearPlant:
         x = np.asarray(x, dtype=np.float64)
         return np.all((x >= self.region_min) & (x <= self.region_max), axis=-1)
 
+    def _inside(self, x: np.ndarray) -> bool:
+        """`recoverable` of one state (nx,), without its generality (the per-tick path)."""
+        return not self._bounded or bool(
+            (x >= self.region_min).all() and (x <= self.region_max).all()
+        )
+
     def at_rest(self, x: np.ndarray) -> np.ndarray:
         """The state (..., nx) in which a plant that left its region at x is held: x itself
         by default; a subclass may stop its motion (it must stay outside the region)."""
@@ -124,7 +131,7 @@ class NonlinearPlant:
         """x+ of one period: `dynamics`, or x itself outside the recoverable region (absorbing);
         PlantStepError when the dynamics raises or gives anything but nx finite values."""
         x = np.asarray(x, dtype=np.float64)
-        if not self.recoverable(x):
+        if not self._inside(x):
             return x.copy()
         try:
             out = np.asarray(self.dynamics(x, np.asarray(u, dtype=np.float64)), dtype=np.float64)
@@ -132,7 +139,7 @@ class NonlinearPlant:
             raise PlantStepError(self._where(x, u, f"raised {exc!r}")) from exc
         if out.shape != (self.nx,) or not np.isfinite(out).all():
             raise PlantStepError(self._where(x, u, self._garbage(out, (self.nx,))))
-        return out if self.recoverable(out) else self._rest(out[None])[0]
+        return out if self._inside(out) else self._rest(out[None])[0]
 
     def step_batch(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """`step` of every row of X (B, nx) with U (B, nu), the members in the region stepped
