@@ -24,6 +24,7 @@ from timing import Figure
 
 from prefmpc_mpc import MPC, Theta
 from prefmpc_mpc.batch import BatchMPC
+from prefmpc_plant.registry import PLANTS as REGISTRY
 from prefmpc_plant.registry import plant_by_name
 
 PLANTS = ("oscillating_masses", "double_integrator", "cartpole", "planar_quadrotor")
@@ -76,9 +77,7 @@ def bench_plant(name: str, *, episodes: int, batch: int, seed: int = 0) -> dict[
         if threads > 1:
             if not hasattr(plant, "threads"):
                 continue
-            runner = type(plant).__new__(type(plant))
-            runner.__dict__.update(plant.__dict__)
-            runner.threads = threads
+            runner = REGISTRY.load(name)(threads=threads)  # a MuJoCo factory: a rollout pool
         rates = []
         for theta in thetas[:2]:
             bm = BatchMPC(runner, theta, horizon)

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from prefmpc_learner.direct import run_direct
-from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.loop.drive import run_direct
 from prefmpc_plant.registry import plant_by_name
 
 HERE = Path(__file__).resolve().parent
@@ -58,7 +58,7 @@ def test_a_separate_process_is_the_plant_of_a_whole_run(full_run):
     out, summary = full_run
     assert "plant" not in summary["parameters"]  # no plant node of prefmpc's ran
     assert summary["counts"]["reruns"] == 0
-    config = ALConfig(**SIZES, strategies=("pool",))
+    config = ALConfig.flat(**SIZES, strategies=("pool",))
     direct = run_direct(config, plant_by_name("double_integrator"))["pool"]
     # the same labels in the same order and the same final MPC as the core's own simulation
     assert [h["pair_ids"] for h in summary["history"]] == [list(h.pair_ids) for h in direct.history]

@@ -10,8 +10,8 @@ import pytest
 from prefmpc_analysis.report import summarize, write_report
 from prefmpc_analysis.tables import load
 from prefmpc_bringup.graph_run import RunSettings, run_in_process
-from prefmpc_learner.direct import run_direct
-from prefmpc_learner.problem import ALConfig
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.loop.drive import run_direct
 from prefmpc_plant.registry import plant_by_name
 
 SIZES = {"iterations": 2, "n_pool": 8, "n_initial": 4, "n_eval": 3, "n_controllers": 4}
@@ -30,7 +30,7 @@ def test_a_plant_runs_the_graph_as_the_core_runs_it(tmp_path, plant, shared):
         overrides={"/**": {"model": plant, **shared}, "learner": {**SIZES, "strategy": "pool"}},
     )
     summary = run_in_process(settings, lambda status: None)
-    config = ALConfig(**SIZES, **shared, strategies=("pool",))
+    config = ALConfig.flat(**SIZES, **shared, strategies=("pool",))
     direct = run_direct(config, plant_by_name(plant))["pool"]
     assert [h["pair_ids"] for h in summary["history"]] == [list(h.pair_ids) for h in direct.history]
     for name in "QRP":

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from prefmpc_plant.model import LinearPlant
+from prefmpc_plant.linear import LinearPlant
 
 MAX_STEPS = 100_000
 """Steps an episode may have: its record is kept in memory and sent as one message."""

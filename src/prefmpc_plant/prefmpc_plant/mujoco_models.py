@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from prefmpc_plant.model import MODELS_DIR
+from prefmpc_plant.linear import MODELS_DIR
 from prefmpc_plant.mujoco_plant import MujocoPlant
 
 __all__ = ["cartpole", "planar_quadrotor"]

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from prefmpc_plant.model import LinearPlant
+from prefmpc_plant.linear import LinearPlant
 from prefmpc_plant.nonlinear import NonlinearPlant
 
 __all__ = ["MujocoPlant", "linearize"]

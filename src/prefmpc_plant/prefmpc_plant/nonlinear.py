@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from prefmpc_plant.model import LinearPlant
+from prefmpc_plant.linear import LinearPlant, learning_defaults
 
 __all__ = ["NonlinearPlant", "PlantStepError", "left_region"]
 
@@ -77,8 +77,6 @@ class NonlinearPlant:
         if defaults is None:
             self.defaults = model.defaults
         else:
-            from prefmpc_plant.model import learning_defaults
-
             self.defaults = learning_defaults(defaults)
 
     # ---- the contract, from the model ------------------------------------------------------

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from prefmpc_common.registry import Registry, RegistryError, is_import_path
-from prefmpc_plant.model import DEFAULT_PLANT, MODELS_DIR, LinearPlant, load_plant, resampled
+from prefmpc_plant.linear import DEFAULT_PLANT, MODELS_DIR, LinearPlant, load_plant, resampled
 from prefmpc_plant.nonlinear import NonlinearPlant, PlantStepError
 
 __all__ = ["PLANTS", "PlantError", "check_plant", "make_plant", "plant_by_name"]
@@ -47,8 +47,9 @@ class PlantError(ValueError):
     """A plant that cannot be used: the message names it and says why."""
 
 
-def plant_by_name(name: str = DEFAULT_PLANT) -> LinearPlant | NonlinearPlant:
-    """The checked plant ``name`` stands for (see the module docstring)."""
+def plant_by_name(name: str = DEFAULT_PLANT) -> Any:
+    """The checked plant ``name`` stands for (see the module docstring): a `LinearPlant` or a
+    `NonlinearPlant` (typed Any: most callers use the contract's attributes alone)."""
     text = str(name)
     if text in PLANTS or (is_import_path(text) and not Path(text).is_file()):
         try:
@@ -71,7 +72,7 @@ def plant_by_name(name: str = DEFAULT_PLANT) -> LinearPlant | NonlinearPlant:
     return check_plant(plant, text)
 
 
-def make_plant(name: str = DEFAULT_PLANT, ts: float = 0.0) -> LinearPlant | NonlinearPlant:
+def make_plant(name: str = DEFAULT_PLANT, ts: float = 0.0) -> Any:
     """`plant_by_name`, with the control period ``ts`` when ``ts`` > 0 and not the plant's."""
     plant = plant_by_name(name)
     if ts <= 0 or ts == plant.Ts:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 
-from prefmpc_plant.model import MODELS_DIR, LinearPlant, load_plant
+from prefmpc_plant.linear import MODELS_DIR, LinearPlant, load_plant
 
 
 def __getattr__(stem: str) -> Callable[[], LinearPlant]:
