@@ -176,7 +176,7 @@ def test_a_bad_plant_stops_the_run_before_any_node_starts(tmp_path, capsys):
     assert main(["run", "--plant", "pendulum", "--out", str(tmp_path / "out")]) == 2
     assert "prefmpc run: unknown plant 'pendulum'" in capsys.readouterr().err
     assert main(["run", "--plant", "no_module:make", "--out", str(tmp_path / "out")]) == 2
-    assert "plant 'no_module:make': cannot import" in capsys.readouterr().err
+    assert "cannot import 'no_module'" in capsys.readouterr().err
     assert not (tmp_path / "out" / "run.json").exists()
 
 
