@@ -1,0 +1,90 @@
+"""Per plant: the learned MPC against the best and the median C^0 controller on the held-out test
+states, paired by seed, with 95% intervals (docs/plants.md, "Measured").
+
+An experiment's results.json holds the learned runs and the best C^0 (picked on the evaluation
+states), not the median C^0: this study rebuilds each seed's C^0 and test states exactly as
+`prefmpc_learner.experiment.seed.run_seed` does (the same generators) and scores every C^0
+member on the test states. The median C^0 of a seed is the median over its members of their
+test mean settling: what an untuned controller gives, typically.
+
+``python -m prefmpc_learner.studies.plants DIR [DIR ...] [--run prefmpc/pool]`` prints one
+JSON table per experiment folder DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.experiment.evaluation import Scorer
+from prefmpc_learner.experiment.stats import ci95
+from prefmpc_learner.loop.problem import split_generators
+from prefmpc_plant.model import plant_by_name
+
+__all__ = ["c0_test_means", "plant_table"]
+
+
+def c0_test_means(doc: dict[str, Any], seed: int) -> list[float]:
+    """The test mean settling of every C^0 member of ``seed`` in the experiment ``doc``."""
+    cfg = doc["config"]
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["al"].items()}
+    al = ALConfig.flat(**values, seed=int(seed), strategies=("pool",), recipe="prefmpc")
+    plant = plant_by_name(cfg["plant"])
+    rng = np.random.default_rng(int(seed))
+    problem, _ = split_generators(al, plant, rng)
+    (g_test,) = rng.spawn(1)
+    test_x0 = np.asarray(plant.sample_x0(g_test, cfg["n_test"]), dtype=float)
+    sizes = al.sizes
+    score = Scorer(plant, sizes.horizon, sizes.n_steps, problem.C, sizes.eps)
+    return [float(score(theta, test_x0)[0].mean()) for theta in problem.controllers.values()]
+
+
+def plant_table(results: Path, run: str = "prefmpc/pool") -> dict[str, Any]:
+    """``run``'s final MPC, the best and the median C^0 of every seed, and their differences."""
+    doc = json.loads(Path(results).read_text())
+    seeds = sorted(doc["seeds"], key=int)
+    final = [doc["seeds"][s]["strategies"][run]["final"]["test"] for s in seeds]
+    best = [doc["seeds"][s]["best_c0"]["final"]["test"] for s in seeds]
+    learned = np.array([f["mean_settling"] for f in final])
+    best_c0 = np.array([b["mean_settling"] for b in best])
+    median_c0 = np.array([float(np.median(c0_test_means(doc, int(s)))) for s in seeds])
+    return {
+        "plant": doc["config"]["plant"],
+        "run": run,
+        "seeds": len(seeds),
+        "n_steps": doc["config"]["al"]["n_steps"],
+        "learned": ci95(learned),
+        "best_c0": ci95(best_c0),
+        "median_c0": ci95(median_c0),
+        "learned_minus_best": ci95(learned - best_c0),
+        "learned_minus_median": ci95(learned - median_c0),
+        "unsettled": {
+            "learned": sum(f["unsettled"] for f in final),
+            "best_c0": sum(b["unsettled"] for b in best),
+        },
+        "per_seed": {
+            "learned": learned.tolist(),
+            "best_c0": best_c0.tolist(),
+            "median_c0": median_c0.tolist(),
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("dirs", nargs="+", type=Path, help="experiment folders (results.json)")
+    parser.add_argument("--run", default="prefmpc/pool", help="the learned run to compare")
+    args = parser.parse_args(argv)
+    tables = [plant_table(d / "results.json", args.run) for d in args.dirs]
+    print(json.dumps(tables, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

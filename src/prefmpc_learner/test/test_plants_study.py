@@ -1,0 +1,42 @@
+"""The plants study: its C^0 and test states are the experiment's own (the best C^0's test mean
+settling comes out as results.json has it), and its table pairs the runs seed by seed."""
+
+from __future__ import annotations
+
+import pytest
+
+from prefmpc_learner.config.al_config import ALConfig
+from prefmpc_learner.experiment.config import ExperimentConfig
+from prefmpc_learner.experiment.driver import run_experiment
+from prefmpc_learner.studies.plants import c0_test_means, plant_table
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plants_study")
+    al = ALConfig.flat(iterations=1, n_pool=8, n_initial=4, n_eval=3, n_controllers=4,
+                       horizon=20, n_steps=40, recipe="prefmpc")  # fmt: skip
+    config = ExperimentConfig(seeds=(0, 1), recipes=("prefmpc",), strategies=("pool",),
+                              n_test=12, n_curve=4, plant="cartpole", al=al)  # fmt: skip
+    doc = run_experiment(config, jobs=1, progress=False, out=str(out))
+    return out, doc
+
+
+def test_the_study_rebuilds_the_experiments_c0_and_test_states(experiment):
+    _, doc = experiment
+    for seed in ("0", "1"):
+        means = c0_test_means(doc, int(seed))
+        best = doc["seeds"][seed]["best_c0"]
+        index = int(best["controller_id"].removeprefix("c"))
+        assert means[index] == best["final"]["test"]["mean_settling"]
+
+
+def test_the_table_pairs_learned_best_and_median_by_seed(experiment):
+    out, doc = experiment
+    table = plant_table(out / "results.json")
+    assert (table["plant"], table["seeds"], table["n_steps"]) == ("cartpole", 2, 40)
+    per = table["per_seed"]
+    runs = [doc["seeds"][s]["strategies"]["prefmpc/pool"]["final"]["test"] for s in ("0", "1")]
+    assert per["learned"] == [run["mean_settling"] for run in runs]
+    diff = [a - b for a, b in zip(per["learned"], per["median_c0"], strict=True)]
+    assert table["learned_minus_median"]["mean"] == pytest.approx(sum(diff) / 2)
