@@ -188,3 +188,23 @@ def test_an_external_plant_starts_no_plant_node(tmp_path):
         "mpc", "oracle", "recorder", "learner"
     ]  # fmt: skip
     assert parse("--external-plant").external_plant
+
+
+def test_the_experiment_takes_the_plants_defaults_unless_given(monkeypatch, tmp_path, capsys):
+    from prefmpc_learner.experiment import driver
+
+    seen: list = []
+
+    def run_experiment(config, *args, **kwargs):
+        seen.append(config)
+        return {"timing": {"total_s": 0.0, "jobs": 1}}
+
+    monkeypatch.setattr(driver, "run_experiment", run_experiment)
+    main(["experiment", "--plant", "cartpole", "--horizon", "25", "--out", str(tmp_path)])
+    sizes = seen[-1].al.sizes
+    assert (sizes.horizon, sizes.n_steps, sizes.eps) == (25, 40, 0.05)
+    assert seen[-1].al.to_flat()["c0_log10_range"] == (-2.0, 2.0)
+    main(["experiment", "--out", str(tmp_path)])  # the masses: the defaults are the dataclass's
+    assert (seen[-1].al.sizes.horizon, seen[-1].al.sizes.n_steps) == (30, 30)
+    assert main(["experiment", "--plant", "pendulum", "--out", str(tmp_path)]) == 2
+    assert "unknown plant 'pendulum'" in capsys.readouterr().err

@@ -16,6 +16,7 @@ import yaml
 from prefmpc_common.config import add_flags, build, given
 from prefmpc_learner.config.settings import AL_SETTINGS, FLAGS
 from prefmpc_learner.registries import LABELLERS, RECIPES, STRATEGIES
+from prefmpc_plant.registry import PLANTS
 
 EXPERIMENT_LISTS = ("seed", "recipe", "diversity")
 """ALConfig fields that the experiment varies over its own lists (--seeds, --recipes, ...)."""
@@ -97,7 +98,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the first this many test states evaluate every theta^k (test curves, labels to "
         "a target)",
     )
-    parser.add_argument("--plant", default="oscillating_masses", help="plant name or YAML")
+    parser.add_argument(
+        "--plant",
+        default="oscillating_masses",
+        help=f"the plant: {PLANTS.help()}; a YAML file of a linear model; or a factory of your "
+        "own, package.module:factory (docs/plants.md); its learning defaults (horizon, n_steps, "
+        "eps, c0_log10_range) apply to the options not given",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_flags(
         parser.add_argument_group(
@@ -143,8 +150,11 @@ def main(args: argparse.Namespace) -> int:
     from prefmpc_learner.experiment import config as ex
     from prefmpc_learner.experiment.driver import run_experiment
     from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
+    from prefmpc_plant.registry import plant_by_name
 
     try:
+        plant = plant_by_name(args.plant)  # checked: a bad plant is refused before anything runs
+        options = {**plant.defaults, **given(args, OPTIONS)}  # the plant's, unless given
         config = ex.ExperimentConfig(
             seeds=ex.parse_seeds(args.seeds),
             recipes=ex.parse_list(args.recipes, RECIPES, "recipes"),
@@ -159,7 +169,7 @@ def main(args: argparse.Namespace) -> int:
             n_curve=args.curve_states,
             plant=args.plant,
             # recipe: the options are prefmpc's; each run sets its own (ExperimentConfig)
-            al=build(ALConfig, OPTIONS, given(args, OPTIONS), recipe="prefmpc"),
+            al=build(ALConfig, OPTIONS, options, recipe="prefmpc"),
         )
         al = config.al
         if args.jobs is not None and args.jobs < 1:

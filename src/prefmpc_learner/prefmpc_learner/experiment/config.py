@@ -119,7 +119,9 @@ class ExperimentConfig:
         oracle_timeout: seconds an oracle may take per answer (None: no limit).
         n_test: number of held-out test initial states.
         n_curve: the first this many test states evaluate every theta^k (the test curves).
-        plant: plant name or YAML path (`prefmpc_plant.model.plant_by_name`).
+        plant: a registered plant, a YAML file or package.module:factory
+            (`prefmpc_plant.registry.plant_by_name`; `prefmpc experiment` takes its learning
+            defaults for the options not given).
         al: sizes and training settings of every loop (its ``seed``, ``strategies``,
             ``recipe`` and ``diversity`` are set per seed / per run; its acquisition and QS
             state apply to the prefmpc runs, the paper's runs keep the paper's).
