@@ -147,6 +147,8 @@ def test_the_oracle_is_chosen_by_name_or_import_path_with_its_options():
     help_text = build_parser(["run"])._subparsers._actions[1].choices["run"].format_help()
     assert "deadline" in help_text
     assert "output_settling" in help_text
+
+
 def test_the_plant_is_every_nodes_and_brings_its_learning_defaults(tmp_path):
     """--plant sets the shared model; the plant's defaults fill what the user did not set (a
     flag, --set, their own parameter file), shared values for every node."""

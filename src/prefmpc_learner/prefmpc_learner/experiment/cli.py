@@ -154,7 +154,7 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         plant = plant_by_name(args.plant)  # checked: a bad plant is refused before anything runs
-        options = {**plant.defaults, **given(args, OPTIONS)}  # the plant's, unless given
+        learning = {**plant.defaults, **given(args, OPTIONS)}  # the plant's, unless given
         config = ex.ExperimentConfig(
             seeds=ex.parse_seeds(args.seeds),
             recipes=ex.parse_list(args.recipes, RECIPES, "recipes"),
@@ -169,7 +169,7 @@ def main(args: argparse.Namespace) -> int:
             n_curve=args.curve_states,
             plant=args.plant,
             # recipe: the options are prefmpc's; each run sets its own (ExperimentConfig)
-            al=build(ALConfig, OPTIONS, options, recipe="prefmpc"),
+            al=build(ALConfig, OPTIONS, learning, recipe="prefmpc"),
         )
         al = config.al
         if args.jobs is not None and args.jobs < 1:
