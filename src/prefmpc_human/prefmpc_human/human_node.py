@@ -52,6 +52,7 @@ from prefmpc_human.guide import NO_GUIDE, human_description
 from prefmpc_human.messages import (
     choice_name,
     fill_response,
+    left_region_step,
     pending_set_message,
     plot_series,
     progress_state,
@@ -132,9 +133,17 @@ class HumanNode(GraphNode):
         self.recording = p(
             "recording", "", _read_only("the run's recording, shown at its end ('' = none)")
         ).value
-        plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
+        self.plant = plant = self.declare_dataclass(PlantConfig, PLANT_SETTINGS).plant()
         self.C = np.asarray(plant.C, dtype=float)
         self.u_box = (np.asarray(plant.u_min).tolist(), np.asarray(plant.u_max).tolist())
+        self.labels = {  # what the page calls each output and input: [name, unit]
+            "outputs": [
+                list(pair) for pair in zip(plant.output_names, plant.output_units, strict=True)
+            ],
+            "inputs": [
+                list(pair) for pair in zip(plant.input_names, plant.input_units, strict=True)
+            ],
+        }
         n_steps = self.declare("n_steps", 30, "steps of an episode (the guide's runs)")
         self.description = human_description(guide, plant, self.eps, n_steps)
         self.store = PendingStore(Path(path))
@@ -406,6 +415,7 @@ class HumanNode(GraphNode):
                 current[side] = {
                     "controller": record["controller"],
                     "theta_version": record["theta_version"],
+                    "left_region_step": left_region_step(record, self.plant),
                     **plot_series(record, self.C),
                 }
         return {
@@ -422,6 +432,7 @@ class HumanNode(GraphNode):
             },
             "labeller": self.description,
             "eps": self.eps,
+            **self.labels,
             "u_min": self.u_box[0],
             "u_max": self.u_box[1],
             "status": self.status,

@@ -9,7 +9,7 @@ import time
 import pytest
 from rclpy.node import Node
 
-from human_helpers import Learner, compare_request, human_node
+from human_helpers import Learner, cartpole_request, compare_request, human_node
 from prefmpc_common import names, qos
 from prefmpc_human.frontends import InboxWithdrawal
 from prefmpc_msgs.msg import LabellerDescription, LearnerProgress, LearnerStatus, PendingSet
@@ -315,3 +315,23 @@ def test_the_page_gets_the_labellers_band_and_the_node_publishes_its_description
         assert bare.page.get()["labeller"]["band"] is None
     finally:
         bare.destroy_node()
+
+
+def test_the_page_names_each_output_and_input_and_marks_a_fallen_run(executor, ros_context,
+                                                                     tmp_path):  # fmt: skip
+    """Any plant: the page gets its outputs' and inputs' names and units, and the step where a
+    run left the recoverable region (a fallen pole), from the plant."""
+    human = human_node(ros_context, tmp_path / "q.jsonl", model="cartpole")
+    learner = Learner(ros_context)
+    for node in (human, learner):
+        executor.add_node(node)
+    spin_until(executor, lambda: learner.compare.service_is_ready())
+    learner.compare.call_async(cartpole_request("q"))
+    spin_until(executor, lambda: "q" in human.store.pending)
+    state = human.page_state()
+    assert state["outputs"] == [["cart", "m"], ["pole", "rad"]]
+    assert state["inputs"] == [["force", "N"]]
+    fell = state["current"]["first"]["left_region_step"]
+    assert 0 < fell < 30
+    assert state["current"]["second"]["left_region_step"] is None
+    assert len(state["current"]["first"]["y"]) == 2  # one series per output

@@ -20,7 +20,7 @@ from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support import expected_conditions as ec
 from selenium.webdriver.support.ui import WebDriverWait
 
-from human_helpers import NU, NX, Learner, Spinner, human_node, trajectory
+from human_helpers import NU, NX, Learner, Spinner, cartpole_request, human_node, trajectory
 from prefmpc_common import names, qos
 from prefmpc_human.palette import NORM, SERIES
 from prefmpc_msgs.msg import LearnerProgress, ObjectiveParams
@@ -287,3 +287,32 @@ def test_what_the_answers_bought_and_the_end_of_the_run(page):
     assert not browser.find_element(By.ID, "undo").is_enabled()  # the run is over
     ARTIFACTS.mkdir(exist_ok=True)
     assert browser.save_screenshot(str(ARTIFACTS / "human_page_done.png"))
+
+
+def test_the_page_shows_the_plants_names_units_and_where_a_run_fell(
+    executor, ros_context, tmp_path, browser
+):
+    human = human_node(ros_context, tmp_path / "q.jsonl", web=True, model="cartpole")
+    learner = Learner(ros_context)
+    executor.add_node(human)
+    executor.add_node(learner)
+    spin_until(executor, learner.compare.service_is_ready)
+    learner.compare.call_async(cartpole_request("cp-q1"))
+    spin_until(executor, lambda: "cp-q1" in human.store.pending)
+    fell = human.page_state()["current"]["first"]["left_region_step"]
+
+    with Spinner(executor):
+        browser.get(human.url)
+        wait = WebDriverWait(browser, 20)
+        wait.until(ec.text_to_be_present_in_element((By.ID, "query-id"), "cp-q1"))
+        for plot in ("first-y", "first-u", "second-y", "second-u"):
+            wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, f"#{plot} .main-svg")))
+        legend = browser.find_element(By.ID, "first-y").text
+        assert "cart [m]" in legend
+        assert "pole [rad]" in legend
+        assert "force [N]" in browser.find_element(By.ID, "second-u").text
+        name = browser.find_element(By.ID, "first-name").text
+        assert f"left the recoverable region at step {fell}" in name
+        assert "left the recoverable region" not in browser.find_element(By.ID, "second-name").text
+        ARTIFACTS.mkdir(exist_ok=True)
+        assert browser.save_screenshot(str(ARTIFACTS / "human_page_cartpole.png"))

@@ -13,11 +13,13 @@ const PALETTE = JSON.parse(document.getElementById("palette").textContent);
 // click -> next query shown, for the benchmark (bench/bench_human.py reads it)
 window.prefmpcTimings = { clicked: null, shown: [] };
 
-function traces(series, kind) {
+function traces(series, kind, labels) {
+  // labels: [name, unit] of each output or input, from the plant
   return series.map((values, i) => ({
     x: values.map((_, k) => k),
     y: values,
-    name: `${kind}${i + 1}`,
+    name: labels && labels[i] ? labels[i][0] + (labels[i][1] ? ` [${labels[i][1]}]` : "")
+                              : `${kind}${i + 1}`,
     mode: "lines",
     line: {
       color: PALETTE.series[i % PALETTE.series.length],
@@ -26,6 +28,13 @@ function traces(series, kind) {
       ...(kind === "u" ? { shape: "hv" } : {}),
     },
   }));
+}
+
+function leftRegion(step) {
+  // where a nonlinear plant left its recoverable region (its state held from there on)
+  return step === null || step === undefined ? [] : [{
+    type: "line", xref: "x", yref: "paper", x0: step, x1: step, y0: 0, y1: 1,
+    line: { width: 2, color: PALETTE.limits } }];
 }
 
 function shade(lo, hi) {
@@ -38,9 +47,9 @@ function limit(value) {
            line: { width: 1.5, dash: "dash", color: PALETTE.limits } };
 }
 
-function outputs(traj, band) {
+function outputs(traj, band, labels) {
   // the outputs, and with a band on ||y||_2 that norm too: the band bounds the norm only
-  const data = traces(traj.y, "y");
+  const data = traces(traj.y, "y", labels);
   if (band && band.kind === "norm") {
     data.push({ x: traj.norm.map((_, k) => k), y: traj.norm, name: "‖y‖₂", mode: "lines",
                 line: { color: PALETTE.norm, width: 3 } });
@@ -89,10 +98,14 @@ function showPair(state) {
   const drawn = [];
   for (const side of ["first", "second"]) {
     const traj = current[side];
+    const fell = traj.left_region_step;
     document.getElementById(`${side}-name`).textContent =
-      `${traj.controller} (theta v${traj.theta_version})`;
-    drawn.push(plot(`${side}-y`, outputs(traj, band), "outputs y = C x", bandShapes(band), yrange));
-    drawn.push(plot(`${side}-u`, traces(traj.u, "u"), "inputs u", [limit(lo), limit(hi)], urange));
+      `${traj.controller} (theta v${traj.theta_version})` +
+      (fell === null || fell === undefined ? "" : `: left the recoverable region at step ${fell}`);
+    drawn.push(plot(`${side}-y`, outputs(traj, band, state.outputs), "outputs y = C x",
+                    [...bandShapes(band), ...leftRegion(fell)], yrange));
+    drawn.push(plot(`${side}-u`, traces(traj.u, "u", state.inputs), "inputs u",
+                    [limit(lo), limit(hi), ...leftRegion(fell)], urange));
   }
   return Promise.all(drawn);
 }
@@ -139,8 +152,10 @@ function showProgress(state) {
       const yrange = range(both, "y", outputBounds(band));
       document.getElementById("published-name").textContent = p.published.controller;
       document.getElementById("reference-name").textContent = p.reference.controller;
-      plot("published-y", outputs(p.published, band), "outputs y", bandShapes(band), yrange);
-      plot("reference-y", outputs(p.reference, band), "outputs y", bandShapes(band), yrange);
+      plot("published-y", outputs(p.published, band, state.outputs), "outputs y",
+           bandShapes(band), yrange);
+      plot("reference-y", outputs(p.reference, band, state.outputs), "outputs y",
+           bandShapes(band), yrange);
     }
   }
   const m = p ? p.measure : null;

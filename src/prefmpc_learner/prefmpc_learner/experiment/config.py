@@ -122,7 +122,9 @@ class ExperimentConfig:
         ceiling_budget: evaluations of each scored taste's ceiling search (CMA-ES,
             `experiment.ceiling`), the yardstick of the gap closed; 0: no ceiling.
         ceiling_states: the training states of that search (none of them a test state).
-        plant: plant name or YAML path (`prefmpc_plant.model.plant_by_name`).
+        plant: a registered plant, a YAML file or package.module:factory
+            (`prefmpc_plant.registry.plant_by_name`; `prefmpc experiment` takes its learning
+            defaults for the options not given).
         al: sizes and training settings of every loop (its ``seed``, ``strategies``,
             ``recipe`` and ``diversity`` are set per seed / per run; its acquisition and QS
             state apply to the prefmpc runs, the paper's runs keep the paper's).

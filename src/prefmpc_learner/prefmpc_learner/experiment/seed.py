@@ -191,17 +191,17 @@ def run_seed(
     }
     timing["total"] = time.perf_counter() - t_seed
     timing["loop"] = loop_s
-    out = {
+    out: dict[str, Any] = {
         "strategies": runs,
         "best_c0": best_c0,
         "fallbacks": simulator.fallbacks + score.fallbacks,
     }
     if ceilings:
         out["ceilings"] = {}
-        for oracle, theta in ceilings.items():
-            if oracle in tastes:
-                scores = taste_score(theta, test_x0, oracle)[oracle]
-                out["ceilings"][oracle] = {
+        for name, theta in ceilings.items():
+            if name in tastes:
+                scores = taste_score(theta, test_x0, name)[name]
+                out["ceilings"][name] = {
                     "test_mean": float(scores.mean()),
                     "curve_mean": float(scores[: config.n_curve].mean()),
                 }
