@@ -88,10 +88,10 @@ def test_a_malformed_query_is_skipped_with_the_reason(ros_context, executor, dam
 
 def test_a_labeller_by_name_with_its_options(ros_context, executor):
     params = [Parameter("labeller", value="output_settling"),
-              Parameter("labeller_options", value="{output: y2}"),
+              Parameter("labeller_options", value="{output: p2}"),
               Parameter("n_steps", value=N)]  # fmt: skip
     executor.add_node(OracleNode(context=ros_context, parameter_overrides=params))
-    # y2 (the second mass) never leaves the band in either: the smaller max |u| wins
+    # p2 (the second mass) never leaves the band in either: the smaller max |u| wins
     gentle, hard = trajectory(2, 0.5), trajectory(4, 1.5)
     answer = ask(ros_context, executor, trajectory_message(hard), trajectory_message(gentle))
     assert answer.preferred == Compare.Response.PREFER_SECOND

@@ -219,7 +219,7 @@ def examples_on_path(monkeypatch):
 @pytest.mark.usefixtures("examples_on_path")
 def test_a_user_labeller_plugs_in_by_import_path():
     context = LabellerContext(
-        oscillating_masses(), EPS, 12, np.random.default_rng(0), {"output": "y2"}
+        oscillating_masses(), EPS, 12, np.random.default_rng(0), {"output": "p2"}
     )
     labeller = make_labeller("quiet_outputs:make", context)
     runs = random_runs(oscillating_masses(), 2, 12, seed=4)
