@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 BOOTSTRAP := python3 tools/bootstrap.py
 ARGS ?=
 
-.PHONY: setup run test faults lint bench clean
+.PHONY: setup run test faults lint docs bench clean
 
 setup:
 	@$(BOOTSTRAP)
@@ -27,8 +27,12 @@ lint: setup
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/mypy
 
+# The documentation site, warnings as errors (make test builds it too: tests/test_docs_build.py).
+docs: setup
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
+
 bench: setup
 	$(PY) bench/run.py $(ARGS)
 
 clean:
-	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log
+	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log docs/_build
