@@ -1,0 +1,124 @@
+"""The commands that the docs show: fenced shell blocks and inline synopses, read from Markdown.
+
+A shell block (```sh, bash, console, shell) holds commands as typed, one a line, a trailing
+backslash continuing a line and `#` starting a comment; `&&` and `;` separate commands on a line.
+A synopsis (a ```text block, or an inline code span) shows a command's shape with `[optional]`
+parts and placeholders: only its flags can be checked.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SHELL = frozenset({"sh", "bash", "console", "shell"})
+GENERATED = ("docs/_build/", "docs/experiment/tables.md", "docs/peers/tables.md")
+"""Files under docs/ that are not pages written by hand: the build, the experiment's tables."""
+SYNOPSIS_START = re.compile(
+    r"^(\.venv/bin/)?(prefmpc [a-z]+( |$)|python -m [a-z_.]+ |ros2 launch )"
+)
+"""A synopsis: a `prefmpc` subcommand, a `python -m` module or a launch file, with arguments."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command of a shell block: where it is shown, its words, the block it belongs to."""
+
+    where: str  # path:line
+    argv: tuple[str, ...]
+    block: str  # path:line of the block's first line
+
+
+@dataclass(frozen=True)
+class Synopsis:
+    """A command's shape as prose shows it: where, and its text."""
+
+    where: str
+    text: str
+
+
+def doc_files() -> list[Path]:
+    """README.md and every Markdown page of the site."""
+    pages = sorted((ROOT / "docs").rglob("*.md"))
+    return [ROOT / "README.md"] + [
+        p for p in pages if not str(p.relative_to(ROOT)).startswith(GENERATED)
+    ]
+
+
+def fences(text: str) -> list[tuple[str, int, list[str]]]:
+    """(language, first content line number, lines) of every fenced block."""
+    blocks, lines, i = [], text.splitlines(), 0
+    while i < len(lines):
+        match = re.match(r"^(\s*)(`{3,}|~{3,})\s*([^\s`]*)", lines[i])
+        if not match:
+            i += 1
+            continue
+        indent, fence, language = match.groups()
+        body, i = [], i + 1
+        start = i + 1
+        while i < len(lines) and not lines[i].strip().startswith(fence):
+            body.append(lines[i][len(indent) :] if lines[i].startswith(indent) else lines[i])
+            i += 1
+        blocks.append((language.lower(), start, body))
+        i += 1
+    return blocks
+
+
+def split_commands(words: list[str]) -> list[list[str]]:
+    """A line's words cut at `&&` and `;`."""
+    result: list[list[str]] = [[]]
+    for word in words:
+        if word in ("&&", ";"):
+            result.append([])
+        else:
+            result[-1].append(word)
+    return [c for c in result if c]
+
+
+def shell_commands(path: Path) -> list[Command]:
+    """Every command of the shell blocks of one Markdown file."""
+    name = str(path.relative_to(ROOT))
+    found = []
+    for language, start, body in fences(path.read_text()):
+        if language not in SHELL:
+            continue
+        block, pending, first = f"{name}:{start}", "", start
+        for number, line in enumerate(body, start):
+            if not pending:
+                first = number
+            if line.rstrip().endswith("\\"):
+                pending += line.rstrip()[:-1] + " "
+                continue
+            text, pending = pending + line, ""
+            for argv in split_commands(shlex.split(text, comments=True)):
+                found.append(Command(f"{name}:{first}", tuple(argv), block))
+    return found
+
+
+def synopses(path: Path) -> list[Synopsis]:
+    """Every command shape of one file: the lines of its text blocks and its inline code spans
+    that start with a command, outside the shell blocks."""
+    name = str(path.relative_to(ROOT))
+    text = path.read_text()
+    found = []
+    for language, start, body in fences(text):
+        if language != "text":
+            continue
+        pending = ""
+        for number, line in enumerate(body, start):
+            if line.rstrip().endswith("\\"):
+                pending += line.rstrip()[:-1] + " "
+                continue
+            joined, pending = " ".join((pending + line).split()), ""
+            if SYNOPSIS_START.match(joined):
+                found.append(Synopsis(f"{name}:{number}", joined))
+    prose = re.sub(r"^(\s*)(`{3,}|~{3,}).*?^\1\2", "", text, flags=re.M | re.S)
+    for match in re.finditer(r"(?<!`)`([^`]+)`(?!`)", prose):
+        span = " ".join(match.group(1).split())
+        if SYNOPSIS_START.match(span):
+            line = text.count("\n", 0, text.find(match.group(1)[:40])) + 1
+            found.append(Synopsis(f"{name}:{line}", span))
+    return found
