@@ -1,4 +1,4 @@
-# prefmpc on the official ROS 2 Jazzy image: the README's native steps, nothing else.
+# prefmpc on the official ROS 2 Jazzy image: the native steps of docs/install.md, nothing else.
 #   docker build -f docker/Dockerfile -t prefmpc .
 #   docker run --rm prefmpc <package> <executable> [ros args...]   e.g. prefmpc_plant plant
 FROM ros:jazzy-ros-base

@@ -32,6 +32,7 @@ from unittest import mock
 
 import pytest
 import yaml
+
 from doc_blocks import ROOT, Command, Synopsis, doc_files, shell_commands, synopses
 
 VENV_BIN = Path(sys.executable).parent

@@ -30,7 +30,7 @@ settings.load_profile("faults")
 
 @pytest.fixture(scope="session", autouse=True)
 def fault_tally():
-    """After the suite: what was injected, per kind, and what came of it (the README table)."""
+    """After the suite: what was injected, per kind, and what came of it (docs/faults.md)."""
     yield TALLY
     if TALLY:
         ARTIFACTS.mkdir(exist_ok=True)

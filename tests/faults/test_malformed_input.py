@@ -5,7 +5,7 @@ no node crashes (an exception in a callback would leave the executor's spin_once
 control is ever non-finite or outside the input box.
 
 The examples are derandomized (tests/faults/conftest.py), so every run draws the same ones;
-artifacts/faults.json counts them per kind (the README's reliability table).
+artifacts/faults.json counts them per kind (the reliability table of docs/faults.md).
 """
 
 from __future__ import annotations

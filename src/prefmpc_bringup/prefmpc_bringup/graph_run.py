@@ -85,8 +85,8 @@ class RunSettings:
     type-description service (``~/get_type_description``). Off by default: the nodes read their
     parameters once at start, and every service is one more entity in the wait set that the one
     executor rebuilds on each of its ~2 waits per lockstep tick (36 parameter services cost
-    about a fifth of the tick rate; README, Benchmarks). Nodes run with ``--processes`` or by
-    the launch file always have them."""
+    about a fifth of the tick rate; docs/graph.md, docs/benchmarks.md). Nodes run with
+    ``--processes`` or by the launch file always have them."""
 
     @property
     def nodes(self) -> list[str]:

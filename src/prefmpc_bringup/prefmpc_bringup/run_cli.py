@@ -102,7 +102,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("single", "events"),
         default="single",
         help="one-process executor: rclpy's SingleThreadedExecutor (default) or its experimental "
-        "EventsExecutor (about 2x the ticks/s; see the README for its caveats)",
+        "EventsExecutor (about 2x the ticks/s; see docs/graph.md for its caveats)",
     )
     parser.add_argument(
         "--parameter-services",

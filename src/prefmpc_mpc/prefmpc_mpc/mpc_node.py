@@ -2,7 +2,7 @@
 
 Each theta is acknowledged (accepted, or rejected with the reason while the last valid one stays
 in use) so that the learner knows which version produced each control. A control is never
-non-finite: the plant would refuse it and the episode would be lost (see the README's faults).
+non-finite: the plant would refuse it and the episode would be lost (see docs/faults.md).
 """
 
 from __future__ import annotations
