@@ -67,6 +67,31 @@ def fences(text: str) -> list[tuple[str, int, list[str]]]:
     return blocks
 
 
+def prose(text: str) -> str:
+    """`text` with the lines of its fenced blocks (fences included) blanked: the same lines, so
+    that a position in it is a position in the file."""
+    lines, inside, fence = text.splitlines(), False, ""
+    for i, line in enumerate(lines):
+        match = re.match(r"^\s*(`{3,}|~{3,})", line)
+        if not inside and match:
+            inside, fence, lines[i] = True, match.group(1), ""
+        elif inside:
+            inside = not line.strip().startswith(fence)
+            lines[i] = ""
+    return "\n".join(lines)
+
+
+def inline_spans(path: Path) -> list[tuple[str, str]]:
+    """(path:line, text) of every inline code span outside the fenced blocks; a span may run
+    over a line break, which counts as a space."""
+    name = str(path.relative_to(ROOT))
+    text = prose(path.read_text())
+    return [
+        (f"{name}:{text.count(chr(10), 0, m.start()) + 1}", " ".join(m.group(1).split()))
+        for m in re.finditer(r"(?<!`)`([^`]+)`(?!`)", text)
+    ]
+
+
 def split_commands(words: list[str]) -> list[list[str]]:
     """A line's words cut at `&&` and `;`."""
     result: list[list[str]] = [[]]
@@ -115,10 +140,7 @@ def synopses(path: Path) -> list[Synopsis]:
             joined, pending = " ".join((pending + line).split()), ""
             if SYNOPSIS_START.match(joined):
                 found.append(Synopsis(f"{name}:{number}", joined))
-    prose = re.sub(r"^(\s*)(`{3,}|~{3,}).*?^\1\2", "", text, flags=re.M | re.S)
-    for match in re.finditer(r"(?<!`)`([^`]+)`(?!`)", prose):
-        span = " ".join(match.group(1).split())
+    for where, span in inline_spans(path):
         if SYNOPSIS_START.match(span):
-            line = text.count("\n", 0, text.find(match.group(1)[:40])) + 1
-            found.append(Synopsis(f"{name}:{line}", span))
+            found.append(Synopsis(where, span))
     return found

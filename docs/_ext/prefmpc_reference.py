@@ -8,7 +8,7 @@ where it is defined, never typed again: the flags from the real argparse parsers
 ``prefmpc`` command (so a renamed flag shows renamed), the launch arguments from
 `prefmpc_bringup.launch_args`, the shared values from the bringup's parameter file::
 
-    ```{prefmpc-settings} prefmpc_learner.al_settings:AL_SETTINGS
+    ```{prefmpc-settings} prefmpc_learner.config.settings:AL_SETTINGS
     :nodes: learner
     ```
 """
@@ -16,6 +16,7 @@ where it is defined, never typed again: the flags from the real argparse parsers
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import importlib
 import pkgutil
@@ -92,15 +93,31 @@ def row(cells: Iterable[nodes.entry]) -> nodes.row:
     return result
 
 
+def groups(cls: type) -> dict[str, str]:
+    """flat name -> its group, of a configuration dataclass made of groups (``ALConfig``:
+    ``sizes``, ``fit``, ...), so that the reference shows where a field lives
+    (``config.sizes.n_steps``) beside the flat name users type."""
+    found = {}
+    for group in dataclasses.fields(cls):
+        kind = group.default_factory  # a group's default is its dataclass
+        if dataclasses.is_dataclass(kind):
+            found.update({f.name: group.name for f in dataclasses.fields(kind)})
+    return found
+
+
 class SettingsTable(SphinxDirective):
     """One row per setting: its parameter, flags, launch argument, type, default, description."""
 
     required_arguments = 1
-    option_spec: ClassVar[dict[str, Any]] = {"nodes": directives.unchanged}
+    option_spec: ClassVar[dict[str, Any]] = {
+        "nodes": directives.unchanged,
+        "groups": directives.unchanged,
+    }
 
     def run(self) -> list[nodes.Node]:
         schema = load(self.arguments[0])
         owners = self.options.get("nodes", "")
+        group = groups(load(self.options["groups"])) if "groups" in self.options else {}
         shared = shared_values()
         table = nodes.table(classes=["prefmpc-settings"])
         group = nodes.tgroup(cols=len(COLUMNS))
@@ -116,7 +133,7 @@ class SettingsTable(SphinxDirective):
             kind = f"list of {s.item.__name__}" if s.kind is tuple else s.kind.__name__
             body += row(
                 (
-                    cell(s.name, literal=True),
+                    cell(f"{group[s.name]}.{s.name}" if s.name in group else s.name, literal=True),
                     cell(flags("run").get(s.name, ""), literal=True),
                     cell(flags("experiment").get(s.name, ""), literal=True),
                     cell(f"{s.name}:=" if s.name in launch_arguments() else "", literal=True),
