@@ -39,7 +39,7 @@ VENV_BIN = Path(sys.executable).parent
 COMMANDS = [c for path in doc_files() for c in shell_commands(path)]
 SYNOPSES = [s for path in doc_files() for s in synopses(path)]
 HELP = frozenset({"--help", "-h"})
-QUICK_MODULES = frozenset({"prefmpc_learner.experiment_compare"})
+QUICK_MODULES = frozenset({"prefmpc_learner.experiment.compare"})
 """Modules whose commands in the docs read a quick run's output and finish in seconds."""
 
 
@@ -133,7 +133,13 @@ def is_prefmpc(word: str) -> bool:
 
 
 def check_prefmpc(args: Sequence[str]) -> None:
-    prefmpc_parser(args)
+    """Parsed by the real parser; a `prefmpc run` also has its parameter overrides (`--set`, the
+    parameter file) checked by the function the run itself checks them with."""
+    _, namespace = prefmpc_parser(args)
+    if args[0] == "run" and "--help" not in args and namespace.resume is None:
+        from prefmpc_bringup.run_cli import overrides
+
+        overrides(namespace)
 
 
 def check_make(args: Sequence[str]) -> None:
@@ -300,8 +306,32 @@ def runnable(argv: Sequence[str]) -> list[str]:
     raise AssertionError(f"cannot run {head}")
 
 
+def run_help(command: Command) -> None:
+    """A `--help`, run in this process (the same `main` as the console script, without a new
+    interpreter's imports): it must print a usage and exit 0."""
+    argv = list(command.argv)
+    args = argv[4:] if argv[0] == "ros2" else argv[1:]
+    from prefmpc_bringup.cli import main
+
+    call = python_main if is_python(argv[0]) else main
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as done:
+        call(args)
+    assert done.value.code in (0, None), f"{command.where}: exit {done.value.code}"
+    assert "usage:" in out.getvalue(), f"{command.where}: printed no usage"
+
+
+def python_main(args: Sequence[str]) -> object:
+    if args[0] == "-m":
+        return with_argv([args[1], *args[2:]], lambda: run_module(args[1]))()
+    return with_argv(list(args), lambda: runpy.run_path(str(ROOT / args[0]), run_name="__main__"))()
+
+
 def run_block(commands: Iterable[Command], cwd: Path) -> None:
     for command in commands:
+        if HELP & set(command.argv):
+            run_help(command)
+            continue
         proc = subprocess.run(
             runnable(command.argv), cwd=cwd, capture_output=True, text=True, timeout=900
         )
@@ -388,5 +418,6 @@ def test_the_docs_show_commands_of_every_kind_checked() -> None:
     """The extraction finds what the docs hold (a parser change that read nothing would pass)."""
     heads = {c.argv[0] for c in COMMANDS}
     assert {"make", ".venv/bin/prefmpc", "prefmpc", "ros2", "python"} <= heads
-    assert QUICK_BLOCKS, "no quick block: the experiment quick start is run"
+    run = [c for c in COMMANDS if c.block in QUICK_BLOCKS]
+    assert any(c.argv[1:2] == ("experiment",) for c in run), "the experiment quick start runs"
     assert any(s.text.startswith("prefmpc experiment") for s in SYNOPSES)
