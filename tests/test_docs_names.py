@@ -75,3 +75,15 @@ def test_each_named_file_exists(where: str, text: str) -> None:
 def test_the_docs_name_modules_and_files() -> None:
     assert len(NAMES) > 20
     assert len(PATHS) > 10
+
+
+def readme_links() -> list[str]:
+    """The relative targets of README.md's Markdown links (the docs pages; Sphinx checks the
+    pages' own cross-references)."""
+    text = (ROOT / "README.md").read_text()
+    return sorted({t for t in re.findall(r"\]\(([^)#\s]+)\)", text) if "://" not in t})
+
+
+@pytest.mark.parametrize("target", readme_links())
+def test_each_readme_link_exists(target: str) -> None:
+    assert (ROOT / target).exists(), f"README.md links to {target}, which does not exist"
