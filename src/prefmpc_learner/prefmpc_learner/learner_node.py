@@ -75,7 +75,7 @@ WATCHDOG_MIN_DELAY = 0.005  # s: the watchdog fires at the earliest deadline, at
 LABELS = {
     Compare.Response.PREFER_FIRST: 1.0,
     Compare.Response.PREFER_SECOND: 0.0,
-    Compare.Response.TIE: 0.5,  # trained as a soft label p = 0.5 (see the README)
+    Compare.Response.TIE: 0.5,  # trained as a soft label p = 0.5 (docs/labelling.md)
 }
 
 

@@ -71,9 +71,9 @@ def run_seed(
 ) -> dict[str, Any]:
     """Run every run of ``config`` and the best C^0 for one seed; evaluate on the test states.
 
-    Returns ``{"strategies": {name: run}, "best_c0": {...}, "timing": {...}}`` (see the
-    README schema); everything but ``"timing"`` is a deterministic function of (config, seed).
-    A run answered by a scored taste is also measured by it (`taste_measure`), with the
+    Returns ``{"strategies": {name: run}, "best_c0": {...}, "timing": {...}}`` (the schema in
+    docs/experiment.md); everything but ``"timing"`` is a deterministic function of (config,
+    seed). A run answered by a scored taste is also measured by it (`taste_measure`), with the
     tastes' ``ceilings`` (by oracle) when given.
     """
     t_seed = time.perf_counter()

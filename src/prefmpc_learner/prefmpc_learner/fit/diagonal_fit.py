@@ -10,13 +10,13 @@ is strongly convex (modulus 2 rho): its minimiser is unique, so the fit is a fun
 labels alone. Why ridge and not the paper's trace penalty rho (tr Q + tr R + tr P): on a
 diagonal that is an l1 norm, which zeroes entries; measured on this plant it zeroed every
 position weight on some seeds, leaving an MPC that penalizes only velocities and never settles
-(see the README). Solved by projected Newton (Bertsekas 1982) in NumPy, vectorized over
+(docs/results.md). Solved by projected Newton (Bertsekas 1982) in NumPy, vectorized over
 problems that share the rows and differ in weights s and rho (cross-validation folds x rho grid,
 the fit on every label together with its bootstrap ensemble); each step works on the problems
 still running. Why NumPy and not JAX: with 7 unknowns and at most a few hundred rows, a jitted
 vmapped loop spent its time in XLA's per-operation overhead and in compiling (or loading) one
 program per row capacity; measured on the 384 fits of three experiment seeds, 15 ms a call in
-JAX against 6 ms here (README, "Benchmarks").
+JAX against 6 ms here (docs/benchmarks.md).
 
 Certificate: strong convexity gives F(d') >= F(d) + g.(d' - d) + rho ||d' - d||^2 for every
 feasible d', so F(d) - F* <= sum_i max over t >= -d_i of -(g_i t + rho t^2), which is

@@ -3,8 +3,8 @@
 sigma_theta must be quadratic in the trajectory to be the MPC's cost, but as a model of which
 of two runs a person prefers it is poor: it sums the states' and inputs' energy over time, so a
 run that settles late but small and one that settles early but large look alike. On the pool's
-held-out pairs of seeds 100-119 (`prefmpc_learner.studies.label_accuracy`; README, "Model and method
-choices"), at 40 labels it predicts 81% of the oracle's answers with log-loss 0.61; this
+held-out pairs of seeds 100-119 (`prefmpc_learner.studies.label_accuracy`; docs/method.md and
+docs/results.md), at 40 labels it predicts 81% of the oracle's answers with log-loss 0.61; this
 model, on the logarithm of the output's and the input's energy at every step, 85% with
 log-loss 0.37. The prefmpc
 recipe therefore learns in two steps (`prefmpc_learner.fit.recipes.fit_prefmpc`): this model from

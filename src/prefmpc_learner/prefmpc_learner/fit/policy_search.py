@@ -21,7 +21,7 @@ then simulated exactly (the MPC's own box QPs, `trajectory.simulate_batch`). A l
 is not safer: 16 rounds of 32 settled every strategy about 0.1 step faster on seeds 0-19 and
 100-119, but on the fresh seeds 20-39 only 0.02-0.10 faster, and one run (QS, 10% flipped
 answers) ended with an MPC that leaves 19 of 200 test states unsettled: a wider search finds
-more of the MPCs that a mistaken label model prefers (README). It also made the 20-seed
+more of the MPCs that a mistaken label model prefers (docs/results.md). It also made the 20-seed
 experiment 1.2 times as long.
 
 The returned theta is the candidate of largest exact mean utility gain over the fit (the mean
@@ -30,14 +30,14 @@ runs the label model prefers with mean probability at least ``preference``, or t
 default 0.5 only asks that the model prefer the candidate's runs as often as not; demanding
 more (0.6, 0.7), or a lower confidence bound on the gain under the label model's Laplace
 posterior, keeps the fit where a vague model (few or noisy labels, a large ridge) barely
-prefers anything, and measured worse on seeds 100-119 (README): where the fit is poor, even a
-weakly preferred move is usually a better MPC.
+prefers anything, and measured worse on seeds 100-119 (docs/results.md): where the fit is
+poor, even a weakly preferred move is usually a better MPC.
 
 The candidates are the checked ones and the incumbent, the theta the learner published last:
 judged by the current label model like any other, it stays while no new theta is preferred to
 it, so an answer (a flipped one, say) that moves the fit moves the MPC only if the model,
-knowing that answer, prefers the move. Measured on seeds 100-119 (README), keeping it lowered
-the test settling of the 40-label strategies and removed most slow intermediate thetas.
+knowing that answer, prefers the move. Measured on seeds 100-119 (docs/results.md), keeping it
+lowered the test settling of the 40-label strategies and removed most slow intermediate thetas.
 """
 
 from __future__ import annotations

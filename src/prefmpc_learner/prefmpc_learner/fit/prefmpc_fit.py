@@ -118,11 +118,12 @@ def fit_prefmpc(
     then their number. Without a label model both are ignored.
 
     "scaled" (the default, `scaled_rho`) costs one fit; "cv" fits the whole grid. Measured on
-    held-out states (README), the CV log-likelihood picks too large a rho at 20-40 labels: it
-    rewards calibrated probabilities, which a shrunken, nearly uninformative direction gives,
-    while the MPC uses only the direction of the fit. The MPC gets `stabilizing_theta` with the
-    floor ``floor_labels / n`` (at least `FLOOR_MIN`): a scale-free lower bound on Q and R that
-    fades as labels accumulate. With ``posterior`` or ``config.bagging`` a bootstrap ensemble
+    held-out states (docs/results.md), the CV log-likelihood picks too large a rho at 20-40
+    labels: it rewards calibrated probabilities, which a shrunken, nearly uninformative
+    direction gives, while the MPC uses only the direction of the fit. The MPC gets
+    `stabilizing_theta` with the floor ``floor_labels / n`` (at least `FLOOR_MIN`): a
+    scale-free lower bound on Q and R that fades as labels accumulate. With ``posterior`` or
+    ``config.bagging`` a bootstrap ensemble
     (``config.ensemble`` multinomial reweightings from ``rng``) of certified fits at rho is made:
     the posterior (BALD), and with bagging the MPC's (Q, R, P), the mean of the members'
     `normalized` matrices, so a direction the labels leave unidentified stays penalized.

@@ -21,6 +21,7 @@ state is "<name>/x<k>" (candidate states: "<name>/x<k>c<j>"). Keys are unique wi
 `Problem`, so a driver may cache trajectories by key across loops.
 
 Documented choices:
+
 - theta^0 is trained on D^0 and evaluated (history entry 0).
 - Each iteration the recipe offers one or more candidates; each is simulated on the
   evaluation states (for the record, and for the paper recipe's choice), the recipe keeps
