@@ -133,10 +133,21 @@ def is_prefmpc(word: str) -> bool:
 
 
 def check_prefmpc(args: Sequence[str]) -> None:
-    """Parsed by the real parser; a `prefmpc run` also has its parameter overrides (`--set`, the
-    parameter file) checked by the function the run itself checks them with."""
+    """Parsed by the real parser; a `prefmpc experiment` is then checked whole by its own
+    `--dry-run` (every list and setting, as the run would check them, nothing run); a
+    `prefmpc run` has its parameter overrides (`--set`, the parameter file) checked by the
+    function the run itself checks them with."""
     _, namespace = prefmpc_parser(args)
-    if args[0] == "run" and "--help" not in args and namespace.resume is None:
+    if HELP & set(args):
+        return
+    if args[0] == "experiment":
+        from prefmpc_bringup.cli import main
+
+        said = io.StringIO()
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            code = main([*args, "--dry-run"])
+        assert code == 0, f"prefmpc experiment --dry-run refused it: {said.getvalue().strip()}"
+    elif args[0] == "run" and namespace.resume is None:
         from prefmpc_bringup.run_cli import overrides
 
         overrides(namespace)

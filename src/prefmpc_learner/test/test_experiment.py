@@ -205,6 +205,16 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
     assert _run(["--acquisition", "nope", "--out", str(tmp_path)]) == 2
 
 
+def test_a_dry_run_checks_the_configuration_and_runs_nothing(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert _run(["--seeds", "0-19", "--flip-probs", "0,0.1", "--dry-run", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "a valid configuration: 20 seeds" in said
+    assert "label noise 0.0,0.1" in said
+    assert not out.exists()
+    assert _run(["--seeds", "0-19", "--acquisition", "nope", "--dry-run", "--out", str(out)]) == 2
+
+
 def test_every_alconfig_field_but_the_experiments_lists_is_an_option():
     import argparse
 

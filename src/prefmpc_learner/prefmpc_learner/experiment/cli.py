@@ -122,6 +122,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "eps, c0_log10_range) apply to the options not given",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="check the whole configuration (seeds, lists, every learning setting), say what "
+        "would run, and run nothing",
+    )
     add_flags(
         parser.add_argument_group(
             "learning (ALConfig; the prefmpc recipe's options apply to its runs)"
@@ -203,6 +209,13 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
         return 2
+    if args.dry_run:
+        print(
+            f"prefmpc experiment: a valid configuration: {len(config.seeds)} seeds, recipes "
+            f"{','.join(config.recipes)}, strategies {','.join(config.strategies)}, label noise "
+            f"{','.join(map(str, config.flip_probs))}; --dry-run: nothing run, {args.out} untouched"
+        )
+        return 0
     doc = run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out,
                          ceiling_cache=args.ceiling_cache)  # fmt: skip
     t = doc["timing"]
