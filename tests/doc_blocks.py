@@ -2,6 +2,7 @@
 
 A shell block (```sh, bash, console, shell) holds commands as typed, one a line, a trailing
 backslash continuing a line and `#` starting a comment; `&&` and `;` separate commands on a line.
+In a console block only the lines after a `$ ` prompt are commands, the others their output.
 A synopsis (a ```text block, or an inline code span) shows a command's shape with `[optional]`
 parts and placeholders: only its flags can be checked.
 """
@@ -112,6 +113,10 @@ def shell_commands(path: Path) -> list[Command]:
             continue
         block, pending, first = f"{name}:{start}", "", start
         for number, line in enumerate(body, start):
+            if language == "console" and not pending:
+                if not line.startswith("$ "):
+                    continue  # a console block's output
+                line = line[2:]
             if not pending:
                 first = number
             if line.rstrip().endswith("\\"):
