@@ -41,7 +41,8 @@ myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 
 default_role = "literal"  # docstrings write `name` for code, as the Markdown pages do
-autodoc_default_options = {"members": True, "show-inheritance": True}
+# each object once, in the module that defines it (a module's __all__ may re-export others')
+autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-module-all": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 napoleon_google_docstring = True
