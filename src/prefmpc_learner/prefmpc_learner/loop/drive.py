@@ -70,7 +70,8 @@ controllers and learned thetas that query synthesis runs again each iteration fr
 
 
 class BatchSimulator:
-    """All tasks of one controller in one batched closed loop; counts the fallbacks. The
+    """All tasks of one controller in one batched closed loop; counts the fallbacks (and keeps
+    their keys, ``fallback_keys``). The
     `BatchMPC`s of the last ``KEPT_BATCH_MPCS`` thetas are kept (matched by identity), so a
     controller simulated again reuses its active sets; the trajectories do not depend on it."""
 
@@ -78,6 +79,7 @@ class BatchSimulator:
         self.plant = plant
         self.horizon = int(horizon)
         self.fallbacks = 0
+        self.fallback_keys: set[TrajKey] = set()
         self._mpcs: OrderedDict[int, tuple[Theta, BatchMPC]] = OrderedDict()
 
     def _mpc(self, theta: Theta) -> BatchMPC:
@@ -108,6 +110,9 @@ class BatchSimulator:
                     mpc=self._mpc(group[0].theta),
                 )
                 self.fallbacks += batch.n_fallback
+                self.fallback_keys.update(
+                    t.key for t, fell in zip(group, batch.fallback.tolist(), strict=True) if fell
+                )
                 out.update({t.key: tr for t, tr in zip(group, batch.trajectories, strict=True)})
         return out
 
