@@ -1,7 +1,8 @@
 """``prefmpc experiment``: the paper's Section 4 experiment over many seeds (no ROS).
 
 The learning options are ALConfig's fields (`prefmpc_learner.config.settings`); `main` imports
-`prefmpc_learner.experiment.driver`, which does the work. Also runnable alone:
+`prefmpc_learner.experiment.driver`, which runs every loop as a task on a Dask cluster
+(docs/sweeps.md). Also runnable alone:
 ``python -m prefmpc_learner.experiment.cli --seeds 0-9 --out DIR``.
 """
 
@@ -88,7 +89,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--jobs",
         type=int,
         default=None,
-        help="worker processes (default: os.cpu_count(); 1 = in this process)",
+        help="workers of the local Dask cluster (default: os.cpu_count(); 1 = one worker "
+        "thread in this process)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default="local",
+        help="where the loops run: 'local' (a Dask LocalCluster of --jobs workers) or the "
+        "address of a running Dask scheduler, e.g. tcp://HOST:8786 (docs/sweeps.md)",
+    )
+    parser.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="seconds to reach the scheduler and to see a worker; the sweep stops after this "
+        "long without any worker",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep stored under --out: run only its missing loops",
     )
     parser.add_argument("--test-states", type=int, default=200, help="held-out test states")
     parser.add_argument(
@@ -161,10 +182,16 @@ def check_oracles(config: Any) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the experiment, write DIR/results.json, DIR/tables.md and the figures."""
+    """Run the experiment, write DIR/results.json, DIR/tables.md and the figures.
+
+    Exit status: 0 every loop finished; 1 loops are missing (the outputs say which) or the
+    scheduler cannot run the sweep; 2 bad options, or --out holds another sweep; 130 Ctrl-C.
+    """
     from prefmpc_learner.config.al_config import ALConfig
     from prefmpc_learner.experiment import config as ex
-    from prefmpc_learner.experiment.driver import run_experiment
+    from prefmpc_learner.experiment.cluster import LOCAL, SchedulerError
+    from prefmpc_learner.experiment.driver import incomplete, run_experiment
+    from prefmpc_learner.experiment.store import StoreError
     from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
     from prefmpc_plant.registry import plant_by_name
 
@@ -192,6 +219,11 @@ def main(args: argparse.Namespace) -> int:
         al = config.al
         if args.jobs is not None and args.jobs < 1:
             raise ValueError("--jobs must be >= 1")
+        if args.jobs is not None and args.scheduler != LOCAL:
+            raise ValueError("--jobs sizes the local cluster; with --scheduler ADDRESS the "
+                             "cluster's own workers run the loops")  # fmt: skip
+        if not args.scheduler_timeout > 0.0:
+            raise ValueError("--scheduler-timeout must be > 0")
         if (
             min(al.sizes.n_controllers, al.sizes.n_initial, al.sizes.n_eval, al.sizes.iterations)
             < 0
@@ -203,18 +235,38 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
         return 2
-    doc = run_experiment(config, args.jobs, progress=not args.no_progress, out=args.out,
-                         ceiling_cache=args.ceiling_cache)  # fmt: skip
-    t = doc["timing"]
+    try:
+        doc = run_experiment(
+            config, args.jobs, scheduler=args.scheduler, progress=not args.no_progress,
+            out=args.out, resume=args.resume, timeout=args.scheduler_timeout,
+            ceiling_cache=args.ceiling_cache,
+        )  # fmt: skip
+    except StoreError as exc:
+        print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
+        return 2
+    except SchedulerError as exc:
+        print(f"prefmpc experiment: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"prefmpc experiment: interrupted; the finished loops are kept in {args.out}/loops "
+              "and --resume runs the others", file=sys.stderr)  # fmt: skip
+        return 130
+    t, loops = doc["timing"], doc["timing"]["loops"]
     print(
-        f"wrote {args.out}/results.json, tables.md and figures: {len(config.seeds)} seeds, "
-        f"{t['total_s']:.1f} s with {t['jobs']} job(s)"
+        f"wrote {args.out}/results.json, tables.md and figures: {len(doc['seeds'])} seeds, "
+        f"{loops['ran']} loops run ({loops['resumed']} resumed) in {t['total_s']:.1f} s on "
+        f"{t['jobs']} worker(s)"
     )
-    errors = doc["summary"].get("errors") or {}
+    errors = (doc["summary"] or {}).get("errors") or {}
     for name, by_seed in errors.items():
         for seed, message in by_seed.items():
             print(f"prefmpc experiment: run {name} of seed {seed} stopped: {message}",
                   file=sys.stderr)  # fmt: skip
+    if incomplete(doc):
+        print(f"prefmpc experiment: incomplete: {loops['missing']} of {loops['total']} loops "
+              f"missing (listed in {args.out}/tables.md and results.json); --resume runs them",
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 1 if errors else 0
 
 

@@ -15,6 +15,7 @@ from prefmpc_learner.loop.distances import DIVERSITY_VARIANTS
 from prefmpc_learner.registries import LABELLERS, RECIPES, STRATEGIES, is_peer
 
 __all__ = [
+    "AXES",
     "BEST_C0",
     "DEFAULT_DIVERSITY",
     "ExperimentConfig",
@@ -28,6 +29,9 @@ BEST_C0 = "best_c0"
 """Name of the best C^0 controller beside the runs of a seed."""
 DEFAULT_DIVERSITY = "Dp+d"
 """The D^k variant of the run named plain "pool" (the paper's recommendation)."""
+AXES = ("seeds", "recipes", "strategies", "diversity", "flip_probs", "oracles", "runs")
+"""The keys of `ExperimentConfig.to_dict` that list a sweep's seeds and runs: a loop's result
+depends on its seed, its `Run` and the other keys (`ExperimentConfig.settings`) only."""
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -198,6 +202,10 @@ class ExperimentConfig:
                         out.append(Run(f"{recipe}/{base}{suffix}", recipe, s, v, flip, oracle))
             out += [Run(f"{s}{suffix}", None, s, DEFAULT_DIVERSITY, flip, oracle) for s in peers]
         return tuple(out)
+
+    def settings(self) -> dict[str, Any]:
+        """`to_dict` without the `AXES`: what every loop of the sweep is run with."""
+        return {k: v for k, v in self.to_dict().items() if k not in AXES}
 
     def to_dict(self) -> dict[str, Any]:
         al = self.al.to_flat()

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from prefmpc_learner.jsonio import dumps
+from prefmpc_learner.jsonio import dumps, write_whole
 
 __all__ = ["write_outputs"]
 
@@ -14,16 +14,19 @@ def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
     """Write ``results.json``, ``tables.md``, ``fig1_settling.png`` (random, pool, qs of every
     recipe), ``fig2_diversity.png`` (with pool variants), ``fig3_labels.png`` (test settling
     against labels per noise level, the peers too); a figure only when it has runs to show (an
-    experiment of "full" alone has no curve). Returns the paths by kind."""
+    experiment of "full" alone has no curve; an incomplete one with no complete seed has no
+    figure). Returns the paths by kind."""
     from prefmpc_learner.experiment.figures import plot_curves, plot_test_vs_labels
     from prefmpc_learner.experiment.tables import tables_markdown
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"results": out / "results.json", "tables": out / "tables.md"}
-    paths["results"].write_text(dumps(doc))
-    paths["tables"].write_text(tables_markdown(doc))
+    write_whole(paths["results"], dumps(doc))
+    write_whole(paths["tables"], tables_markdown(doc))
     summary = doc["summary"]
+    if summary is None:  # no seed finished all its loops: nothing to plot
+        return paths
     runs = [n for n in doc["config"]["runs"] if n in summary["curves"]]  # not a stopped run
     meta = next(iter(doc["seeds"].values()))["strategies"]
     clean = [n for n in runs if meta[n]["flip_prob"] == 0.0]

@@ -109,8 +109,8 @@ def _against_labels(doc: dict[str, Any], meta: dict[str, dict[str, Any]], n: int
     out = [f"## Test settling against labels (the first {n_curve} test states)", "",
            "theta^k of the history entry with exactly that many labels (n/a: none; the AL "
            "runs start at |D^0| labels, the peers at 1). Wall time per label: the run's loop "
-           "(its simulations, labels and fits; trajectories another run of the seed made are "
-           "reused) divided by its labels, in seconds.", ""]  # fmt: skip
+           "(its simulations, labels and fits) divided by its labels, in seconds.",
+           ""]  # fmt: skip
     headers = ["run", "oracle", *(f"{m} labels" for m in LABEL_MARKS), "wall s / label"]
     return out + _table(headers, rows)
 
@@ -120,13 +120,33 @@ def _labels(ctrl: dict[str, Any]) -> str:
     return "—" if n is None else str(n)
 
 
+def _missing(doc: dict[str, Any]) -> list[str]:
+    """The section on the loops a sweep misses (none: no section)."""
+    missing = doc.get("missing") or []
+    if not missing:
+        return []
+    seeds = sorted({m["seed"] for m in missing})
+    done = ", ".join(doc["seeds"]) or "none"
+    out = [f"## Incomplete: {len(missing)} loop(s) missing", "",
+           f"The loops below did not finish, so seed(s) {', '.join(map(str, seeds))} are left "
+           f"out of every table; the tables use the seeds whose loops all finished ({done}). "
+           "`prefmpc experiment ... --resume` with the same --out runs the missing loops.",
+           ""]  # fmt: skip
+    rows = [[m["seed"], m["run"], m["error"]] for m in missing]
+    return out + _table(["seed", "loop", "why"], rows)
+
+
 def tables_markdown(doc: dict[str, Any]) -> str:
-    """The whole ``tables.md`` of a results document."""
+    """The whole ``tables.md`` of a results document (of an incomplete sweep: what is missing
+    first, then the tables of its complete seeds, if any)."""
+    if doc["summary"] is None:
+        return "\n".join(["# prefmpc experiment", "", *_missing(doc)])
     cfg = doc["config"]
     al = cfg["al"]
     summary = doc["summary"]
     controllers = summary["controllers"]
-    n = len(cfg["seeds"])
+    seeds = list(doc["seeds"])
+    n = len(seeds)
     n_test = cfg["n_test"]
     meta = next(iter(doc["seeds"].values()))["strategies"]
     runs = [r for r in cfg["runs"] if r in controllers]  # a run its oracle stopped has none
@@ -134,7 +154,8 @@ def tables_markdown(doc: dict[str, Any]) -> str:
     out = [
         "# prefmpc experiment",
         "",
-        f"Seeds {cfg['seeds'][0]}..{cfg['seeds'][-1]} ({n}); plant {cfg['plant']}; recipes "
+        *_missing(doc),
+        f"Seeds {seeds[0]}..{seeds[-1]} ({n}); plant {cfg['plant']}; recipes "
         f"{', '.join(cfg['recipes'])}; |C^0| = {al['n_controllers']}, |D^0| = {al['n_initial']}, "
         f"pool {al['n_pool']}, {al['iterations']} AL iterations of {al['n_k']} label(s); MPC "
         f"horizon {al['horizon']}, N = {al['n_steps']} steps, eps = {al['eps']}; acquisition "

@@ -44,8 +44,7 @@ def run_study(
     ``options`` must hold the experiment's "plant_name" and "n_test"."""
     work = partial(_task, study, config, options)
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_procenv.init_worker,
-                             initargs=(None,)) as pool:  # fmt: skip
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_procenv.init_worker) as pool:
         results = dict(zip(seeds, pool.map(work, seeds), strict=True))
     doc = {
         "config": {"plant": options["plant_name"], **options, "al": config.to_flat()},
