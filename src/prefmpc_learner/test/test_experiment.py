@@ -1,4 +1,5 @@
-"""Tests of prefmpc_learner.experiment.driver (the experiment CLI, end to end on a tiny config)."""
+"""Tests of prefmpc_learner.experiment.driver (the experiment CLI, end to end on a tiny config);
+the sweep's store, kills and failures: test_sweeps."""
 
 import argparse
 import json
@@ -116,12 +117,19 @@ def test_results_schema(runs):
     assert set(summary["paired_vs_best_c0"]) == set(RUNS)
     assert "prefmpc/random" not in summary["paired_vs_random"]
     assert set(summary["labels_to_target"]["prefmpc/pool"]) == {"best_c0", "full"}
-    assert set(doc["timing"]) >= {"total_s", "jobs", "per_seed_s"}
+    assert set(doc["timing"]) >= {"total_s", "jobs", "per_seed_s", "loops", "workers"}
 
 
 def test_same_seed_same_bytes_any_jobs(runs):
+    """--jobs 1 (in this process) and a 2-worker LocalCluster give the same results.json."""
     assert _body(runs["a"] / "results.json") == _body(runs["par"] / "results.json")
-    assert json.loads((runs["par"] / "results.json").read_text())["timing"]["jobs"] == 2
+    timing = json.loads((runs["par"] / "results.json").read_text())["timing"]
+    assert timing["jobs"] == 2
+    assert timing["scheduler"] == "local"
+    # two worker processes, one loop at a time each, every one's peak memory measured
+    assert len(timing["workers"]) == 2
+    assert sum(w["loops"] for w in timing["workers"].values()) == 2 * (len(RUNS) + 1)
+    assert all(100 < w["peak_mib"] < 2048 for w in timing["workers"].values())
 
 
 def test_matches_run_direct():
