@@ -18,15 +18,18 @@ Sections (``--only`` takes a comma-separated subset, in this order):
   human`` (40 answers) answered by clicks in headless Chromium, click -> next query drawn,
   p50 and p95, beside the learner's part of it (answer stored -> next query received, the AL
   iteration time of the graph) in the same run (`bench_human.bench_page`).
-* ``seed``: one whole seed: `prefmpc_learner.experiment.seed.run_seed` (both recipes, every
-  run, best C^0, test evaluation) in a fresh process set up as an experiment worker, with JAX's
-  compilation cache warm vs empty (the baseline: the seed with its compilation), both in a new
-  temporary cache directory; and `run_direct(ALConfig.flat(seed=s))` with the batched simulator vs
-  the per-step MPC (the baseline; skipped with ``--quick``).
-* ``seeds``: the default experiment on 10 and on 20 seeds, 2 processes (`run_experiment`,
-  spawn, each in a fresh process of its own; 2 and 4 seeds with ``--quick``) vs the same seeds
-  sequentially, estimated as the sum of the per-seed wall times the workers measured; and the
-  peak memory of the larger one.
+* ``seed``: one whole seed (both recipes, every AL strategy, best C^0, test evaluation) as a
+  sweep on 2 local Dask workers (`run_experiment`, in a fresh process) vs its loops one after
+  the other (`prefmpc_learner.experiment.seed.run_seed` in a fresh process set up as an
+  experiment worker); `run_seed` with JAX's compilation cache warm vs empty (the seed with its
+  compilation), in a new temporary cache directory; and `run_direct(ALConfig.flat(seed=s))`
+  with the batched simulator vs the per-step MPC (the baseline; skipped with ``--quick``).
+* ``seeds``: the default experiment on 10 and on 20 seeds as sweeps on 2 local Dask workers
+  (`run_experiment`, each in a fresh process of its own; 2 and 4 seeds with ``--quick``) vs the
+  same seeds sequentially, estimated as the sum of the loops' wall times the workers measured;
+  the peak memory of each worker of the larger one; the scheduler's overhead: the idle fraction
+  of the workers, and the smaller sweep on a running cluster (`dask scheduler` and 2 `dask
+  worker` processes, ``--scheduler ADDRESS``) vs the same on ``--jobs 2``.
 * ``plants``: per built-in plant (the cart-pole, the quadrotor, ...) the MPC tick and the
   closed-loop steps/s, per step and batched, each beside the masses' of the same run
   (`bench_plants.bench_plants`).
@@ -281,9 +284,9 @@ print(json.dumps({{"wall_s": t, "peak_mib": peak, "timing": doc["timing"]}}))
 
 
 def run_seed_process(seed: int, cache_dir: str) -> dict[str, Any]:
-    """`run_seed` timed in a fresh process set up as an experiment worker (one thread per pool,
-    `prefmpc_learner.experiment._procenv.THREAD_ENV`) with JAX's compilation cache in
-    ``cache_dir``."""
+    """`run_seed` (every loop of the seed one after the other) timed in a fresh process set up
+    as an experiment worker (one thread per pool, `prefmpc_learner.experiment._procenv.
+    THREAD_ENV`) with JAX's compilation cache in ``cache_dir``."""
     import subprocess
 
     from prefmpc_learner.experiment._procenv import THREAD_ENV
@@ -296,6 +299,41 @@ def run_seed_process(seed: int, cache_dir: str) -> dict[str, Any]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+SWEEP_CALL = """
+import json, resource, sys, time
+from prefmpc_learner.experiment.driver import run_experiment
+from prefmpc_learner.experiment.config import ExperimentConfig
+t0 = time.perf_counter()
+doc = run_experiment(ExperimentConfig(seeds=tuple(range({n}))), {jobs}, scheduler={scheduler!r},
+                     progress=False)
+t = time.perf_counter() - t0
+timing = doc["timing"]
+per_seed = [v["total"] for v in timing["per_seed_s"].values()]
+own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({{"wall_s": t, "per_seed_s": per_seed, "self_mib": own,
+                  "workers": timing["workers"], "missing": timing["loops"]["missing"]}}))
+"""
+
+
+def run_sweep_process(n: int, jobs: int | None, scheduler: str = "local") -> dict[str, Any]:
+    """`run_experiment` of the default experiment on seeds 0..n-1 in a fresh process of its own
+    (its peak memory its own): ``jobs`` local workers, or a running cluster's ``scheduler``."""
+    import subprocess
+
+    code = SWEEP_CALL.format(n=n, jobs=jobs, scheduler=scheduler)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    r = json.loads(done.stdout.strip().splitlines()[-1])
+    if r["missing"]:
+        raise RuntimeError(f"the {n}-seed sweep missed {r['missing']} loops: {done.stderr}")
+    return r
+
+
+def _busy(r: dict[str, Any], workers: int) -> float:
+    """The fraction of the workers' time spent in loops: the sum of the loops' wall times over
+    workers x the sweep's wall time."""
+    return sum(r["per_seed_s"]) / (workers * r["wall_s"])
+
+
 def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
     import tempfile
 
@@ -303,22 +341,36 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
     from prefmpc_learner.loop.drive import BatchSimulator, run_direct
     from prefmpc_plant.model import oscillating_masses
 
-    seed = 0
+    seed, jobs = 0, 2
     with tempfile.TemporaryDirectory(prefix="prefmpc-jax-") as cache:
-        cold = run_seed_process(seed, cache)  # compiles, and fills the empty cache
-        warm = run_seed_process(seed, cache)
-    raw["run_seed"] = {"cold": cold, "warm": warm}
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = cache
+        try:
+            cold = run_seed_process(seed, cache)  # compiles, and fills the empty cache
+            warm = run_seed_process(seed, cache)
+            sweep = run_sweep_process(1, jobs)
+        finally:
+            del os.environ["JAX_COMPILATION_CACHE_DIR"]
+    raw["run_seed"] = {"cold": cold, "warm": warm, "sweep": sweep}
     out = [
         Figure(
-            "one seed, run_seed (both recipes), compilation cache warm",
+            f"one seed (both recipes, every AL strategy), a sweep on {jobs} local workers",
+            sweep["wall_s"],
+            "s",
+            warm["wall_s"],
+            "its loops one after the other (run_seed, a worker-like process)",
+            target=("<=", 4.0),
+            note="8 loops + best C^0 as tasks, the cluster's start included; compilation "
+            "cache warm",
+        ),
+        Figure(
+            "one seed, run_seed (its loops one after the other), compilation cache warm",
             warm["wall_s"],
             "s",
             cold["wall_s"],
             "same, empty cache (with its compilation)",
-            target=("<=", 8.0),
             note="8 runs + best C^0 + test states and curves, batched simulator; "
             "a fresh process each, set up as an experiment worker",
-        )
+        ),
     ]
     plant = oscillating_masses()
     cfg = ALConfig.flat(seed=seed)
@@ -339,54 +391,105 @@ def section_seed(raw: dict[str, Any], quick: bool) -> list[Figure]:
     return out
 
 
-SEEDS_CALL = """
-import json, resource, time
-from prefmpc_learner.experiment.driver import run_experiment
-from prefmpc_learner.experiment.config import ExperimentConfig
-t0 = time.perf_counter()
-doc = run_experiment(ExperimentConfig(seeds=tuple(range({n}))), jobs={jobs}, progress=False)
-t = time.perf_counter() - t0
-per_seed = [v["total"] for v in doc["timing"]["per_seed_s"].values()]
-own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-workers = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-print(json.dumps({{"wall_s": t, "per_seed_s": per_seed, "self_mib": own, "worker_mib": workers}}))
-"""
+def _dask_cluster(workers: int) -> tuple[str, list[Any]]:
+    """A `dask scheduler` and ``workers`` single-threaded `dask worker` processes on the
+    loopback interface, as docs/sweeps.md starts them: (address, processes)."""
+    import subprocess
+    import tempfile
+    import time
+
+    dask = str(Path(sys.executable).parent / "dask")
+    info = Path(tempfile.mkdtemp(prefix="prefmpc-dask-")) / "scheduler.json"
+    quiet = subprocess.DEVNULL
+    scheduler = ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
+    procs = [subprocess.Popen([dask, *scheduler, "--scheduler-file", str(info)], stdout=quiet,
+                              stderr=quiet)]  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not info.exists():
+        if time.monotonic() > deadline:
+            raise RuntimeError("the dask scheduler did not start")
+        time.sleep(0.1)
+    address = json.loads(info.read_text())["address"]
+    worker = ["worker", address, "--nthreads", "1", "--nworkers", str(workers), "--no-dashboard"]
+    procs.append(subprocess.Popen([dask, *worker], stdout=quiet, stderr=quiet))
+    return address, procs
 
 
 def section_seeds(raw: dict[str, Any], quick: bool) -> list[Figure]:
-    """The experiment on 10 seeds (issue #12's target) and on 20 (the default headline, #10's),
-    each in a fresh process of its own, so that its peak memory is its own: that process's peak
-    plus ``jobs`` x its largest worker's (an upper bound of the sum)."""
-    import subprocess
-
+    """The default experiment on 10 and 20 seeds as sweeps on 2 local workers, each in a fresh
+    process of its own, beside the sum of its loops' times (sequential); the peak memory of
+    each worker; the scheduler's overhead: the workers' idle fraction, and the 10 seeds on a
+    `dask scheduler` with 2 `dask worker` processes against ``--jobs 2``."""
     jobs, out = 2, []
-    for n, target in ((2, None), (4, None)) if quick else ((10, 60.0), (20, 240.0)):
-        done = subprocess.run(
-            [sys.executable, "-c", SEEDS_CALL.format(n=n, jobs=jobs)],
-            capture_output=True, text=True, check=True,
-        )  # fmt: skip
-        r = json.loads(done.stdout.strip().splitlines()[-1])
-        per_seed = r["per_seed_s"]
+    sizes = ((2, None), (4, None)) if quick else ((10, 60.0), (20, 120.0))
+    runs = {}
+    for n, target in sizes:
+        r = runs[n] = run_sweep_process(n, jobs)
         raw[f"seeds_{n}"] = {**r, "jobs": jobs}
+        per_seed = r["per_seed_s"]
         out.append(
             Figure(
-                f"{n} seeds (both recipes), {jobs} processes",
+                f"{n} seeds (both recipes), a sweep on {jobs} local workers",
                 r["wall_s"],
                 "s",
                 sum(per_seed),
-                "sequential est. (sum of per-seed times)",
+                "sequential est. (sum of its loops' times)",
                 target=("<=", target) if target else None,
-                note=f"mean per-seed time in the workers {sum(per_seed) / len(per_seed):.2f} s",
+                note=f"mean loops' time per seed {sum(per_seed) / len(per_seed):.2f} s; "
+                f"workers busy {_busy(r, jobs):.1%} of the wall time",
             )
         )
+    n_small, n_large = sizes[0][0], sizes[1][0]
+    large = runs[n_large]
+    peaks = [w["peak_mib"] for w in large["workers"].values()]
     out.append(
         Figure(
-            f"peak memory, experiment ({n} seeds)",
-            r["self_mib"] + jobs * r["worker_mib"],
+            f"peak memory per worker ({n_large} seeds)",
+            max(peaks),
+            "MiB",
+            note=f"each of its {len(peaks)} workers: "
+            + ", ".join(f"{p:.0f}" for p in sorted(peaks))
+            + f" MiB; the driver's process {large['self_mib']:.0f} MiB",
+        )
+    )
+    out.append(
+        Figure(
+            f"peak memory, experiment ({n_large} seeds)",
+            large["self_mib"] + sum(peaks),
             "MiB",
             target=("<=", 2048.0),
-            note=f"its process {r['self_mib']:.0f} MiB + {jobs} x its largest worker "
-            f"{r['worker_mib']:.0f} MiB",
+            note="its process + the sum of its workers' peaks",
+        )
+    )
+    address, procs = _dask_cluster(jobs)
+    try:
+        remote = run_sweep_process(n_small, None, address)
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+            proc.wait(timeout=60)
+    raw[f"seeds_{n_small}_remote"] = remote
+    local = runs[n_small]
+    out.append(
+        Figure(
+            f"{n_small} seeds on a running cluster (dask scheduler + {jobs} dask workers)",
+            remote["wall_s"],
+            "s",
+            local["wall_s"],
+            f"--jobs {jobs} (the local cluster), same seeds",
+            target=("<=", 1.05 * local["wall_s"]),
+            note="target: within 5% of --jobs; workers busy "
+            f"{_busy(remote, jobs):.1%} of the wall time",
+        )
+    )
+    out.append(
+        Figure(
+            f"scheduler overhead, {n_large} seeds on {jobs} local workers",
+            1.0 - _busy(large, jobs),
+            "x",
+            target=("<=", 0.05),
+            note="the workers' idle fraction of the sweep's wall time: 1 - (sum of the loops' "
+            "times) / (workers x wall), with the cluster's start and the last loops' tail",
         )
     )
     return out
