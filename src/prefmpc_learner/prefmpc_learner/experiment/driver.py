@@ -133,8 +133,8 @@ class _Sweep:
             bar.finished(task.key)
         else:
             exc = fut.exception() if fut.status == "error" else None
-            self.failures[task] = (_failure(exc, fut.traceback()) if exc is not None else
-                                   {"error": f"lost ({fut.status})", "traceback": None})  # fmt: skip
+            lost = {"error": f"lost ({fut.status})", "traceback": None}
+            self.failures[task] = _failure(exc, fut.traceback()) if exc is not None else lost
             bar.fail(f"failed: {_describe(self.config, task)}: {self.failures[task]['error']}")
         fut.release()
 
@@ -200,7 +200,7 @@ def _timing(
             t.run.removeprefix(CEILING): results[t]["seconds"]
             for t in tasks
             if t.seed is None and t in results
-        },  # fmt: skip
+        },
         "loops": {
             "total": len(tasks),
             "ran": len(ran & set(results)),
