@@ -96,8 +96,16 @@ def test_label_accuracy_scores_both_models_on_the_held_out_pairs(capsys):
 def test_label_accuracy_prints_a_row_per_model_and_label_count(capsys):
     assert label_accuracy_main(["--seeds", "0", "--labels", "25"]) == 0
     out = capsys.readouterr().out
-    assert "| 25       | cost fit" in out
-    assert "| 25       | label model" in out
+    assert "| paper    | 25       | cost fit" in out
+    assert "| paper    | 25       | label model" in out
+
+
+def test_label_accuracy_of_a_taste_reads_that_taste_s_answers():
+    config = ALConfig.flat(**SIZES)
+    paper = held_out_scores(0, 9, config)
+    heavy = held_out_scores(0, 9, config, oracle="input_heavy")
+    assert heavy == held_out_scores(0, 9, config, oracle="input_heavy")
+    assert heavy != paper
 
 
 def test_the_search_ceiling_never_selects_worse_than_its_start_and_is_deterministic():
@@ -121,3 +129,30 @@ def test_the_search_ceiling_command_writes_an_experiment_compare_document(tmp_pa
     assert doc["config"]["al"]["search_population"] == 4
     same = paired_difference(doc, CEILING_RUN, doc, CEILING_RUN)["mean_settling"]
     assert same["mean"] == 0.0
+
+
+def _fit_on(oracle, label_model, n=40):
+    import numpy as np
+
+    from prefmpc_learner.fit.prefmpc_fit import fit_prefmpc
+    from prefmpc_learner.studies.oracle_pool import oracle_pool
+
+    data = oracle_pool(0, ALConfig.flat(**{**SIZES, "n_pool": n - 6}), n_test=0, oracle=oracle)
+    config = data.config.replace(label_model=label_model, policy="fit").fit
+    return fit_prefmpc(config, data.f_first[:n], data.f_second[:n], data.y[:n], data.problem.A,
+                       data.problem.B, layout=data.layout, rng=np.random.default_rng(0),
+                       profiles=data.g[:n])  # fmt: skip
+
+
+def test_either_takes_the_cost_where_a_quadratic_taste_answers_and_the_profile_otherwise():
+    heavy = _fit_on("input_heavy", "either")
+    assert heavy.fit["answers_model"] == "cost"
+    assert heavy.label_model is None
+    cv = heavy.fit["answers_model_cv_loglik"]
+    assert cv["cost"] > cv["profile"]
+    assert heavy.theta == _fit_on("input_heavy", "none").theta  # the labels alone decide
+    assert _fit_on("input_heavy", "either", n=10).fit["answers_model"] == "profile"  # too few
+    paper = _fit_on("paper", "either")
+    assert paper.fit["answers_model"] == "profile"
+    assert paper.label_model is not None
+    assert paper.theta == _fit_on("paper", "monotone").theta  # the monotone model, unchanged

@@ -41,7 +41,7 @@ __all__ = [
     "SizesConfig",
 ]
 
-LABEL_MODELS = ("none", "profile", "monotone", "components")
+LABEL_MODELS = ("none", "profile", "monotone", "components", "either")
 POLICIES = ("fit", "search")
 TERMINALS = ("dare", "learned")
 RHO_RULES = ("scaled", "cv")
@@ -115,8 +115,11 @@ class FitConfig:
     `prefmpc_learner.fit.label_model`, its ridge chosen from ``label_lams`` by CV; the cost is
     distilled from that model's probabilities on every simulated pair), "monotone" (the same
     with its output weights >= 0), "components" (monotone, and able to tell each output and
-    input, the input's rate and overshoot apart, `fit.features`, the view chosen by CV) or
-    "none" (the cost is fitted to the labels); "auto" is the recipe's own (`RECIPE_DEFAULTS`).
+    input, the input's rate and overshoot apart, `fit.features`, the view chosen by CV),
+    "either" (the monotone model or the quadratic cost itself, whichever predicts the held-out
+    answers better by the CV log-likelihood: a taste that is a quadratic cost of the states
+    and inputs is the paper's sigma, which no profile model expresses as well) or "none" (the
+    cost is fitted to the labels); "auto" is the recipe's own (`RECIPE_DEFAULTS`).
     """
 
     recipe: str = "prefmpc"

@@ -54,8 +54,9 @@ DESCRIPTIONS = {
     "label_model": "model of the answers the cost is distilled from: auto (the recipe's: paper "
     "none, prefmpc monotone), monotone (profile with non-negative output weights), profile "
     "(logistic on the runs' log output and input energy per step), components (monotone, "
-    "each output and input, the input rate and overshoot too, the view chosen by CV) or none "
-    "(the cost is fitted to the labels)",
+    "each output and input, the input rate and overshoot too, the view chosen by CV), either "
+    "(monotone or the quadratic cost itself, whichever predicts held-out answers better by CV) "
+    "or none (the cost is fitted to the labels)",
     "label_lams": "prefmpc recipe: ridge weights of the label model, chosen from by CV",
     "policy": "the MPC's theta: auto (the recipe's: search with a label model, else fit), search "
     "(the theta near the fit whose closed loops the label model likes best) or fit",

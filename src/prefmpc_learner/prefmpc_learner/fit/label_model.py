@@ -94,8 +94,10 @@ def views_of(layout: ProfileLayout, label_model: str) -> tuple[View, ...]:
 class LabelModel:
     """A fitted label model: ``weights`` on the scaled profile differences of its ``view``'s
     columns (``columns``, divided by ``scale``), the ridge ``lam`` chosen, the view's CV
-    log-likelihoods (per lam), every view's best (``view_cv_loglik``), and the fit's
-    certificate ``distance_bound`` >= ||w - w*|| (strong convexity with modulus lam)."""
+    log-likelihoods (per lam), every view's best (``view_cv_loglik``), the held-out
+    log-likelihood of each label at the chosen view and lam (``cv_pointwise``: comparisons
+    with another model of the same folds are paired), and the fit's certificate
+    ``distance_bound`` >= ||w - w*|| (strong convexity with modulus lam)."""
 
     weights: np.ndarray
     scale: np.ndarray
@@ -106,6 +108,7 @@ class LabelModel:
     columns: np.ndarray | None = None
     view: str = "totals"
     view_cv_loglik: tuple[float, ...] = ()
+    cv_pointwise: np.ndarray | None = None
 
     def features(self, g: np.ndarray) -> np.ndarray:
         """The model's scaled features of profiles or profile differences ``g`` (..., P)."""
@@ -213,9 +216,10 @@ def _view_scores(
     lams: np.ndarray,
     folds: np.ndarray,
     monotone: np.ndarray | None,
-) -> tuple[list[float], np.ndarray | None, np.ndarray | None]:
-    """The K-fold CV log-likelihood of each lam on features ``X``, and (monotone) every fold's
-    and the whole data's fits, (n_folds + 1) x lams rows, with their distance bounds."""
+) -> tuple[list[float], np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The K-fold CV log-likelihood of each lam on features ``X``, each label's (lams x n),
+    and (monotone) every fold's and the whole data's fits, (n_folds + 1) x lams rows, with
+    their distance bounds."""
     k = int(folds.max()) + 1
     n_folds = k if k > 1 else 0
     W = dist = None
@@ -224,15 +228,17 @@ def _view_scores(
         W, dist = _monotone_fits(X, y, np.repeat(masks, lams.size, axis=0),
                                  np.tile(lams, masks.shape[0]), monotone)  # fmt: skip
     scores = []
+    point = np.zeros((lams.size, y.size))
     for j, lam in enumerate(lams):
         total = 0.0
         for f in range(n_folds):
             held = folds == f
             w = W[f * lams.size + j] if W is not None else _newton(X[~held], y[~held], lam)[0]
             z = X[held] @ w
-            total += float(np.sum(y[held] * z - np.logaddexp(0.0, z)))
+            point[j, held] = y[held] * z - np.logaddexp(0.0, z)
+            total += float(np.sum(point[j, held]))
         scores.append(total / y.size)
-    return scores, W, dist
+    return scores, point, W, dist
 
 
 def fit_label_model(
@@ -268,14 +274,14 @@ def fit_label_model(
         scale = np.where(raw > 0.0, raw, 1.0) / view.boost
         X = g[:, view.columns] / scale
         vmono = None if mono is None else mono[view.columns]
-        scores, W, dist = _view_scores(X, y, lam_arr, folds, vmono)
-        fitted.append((view, scale, X, vmono, scores, W, dist))
+        scores, point, W, dist = _view_scores(X, y, lam_arr, folds, vmono)
+        fitted.append((view, scale, X, vmono, scores, W, dist, point))
     rounded = [np.round(f[4], 12) for f in fitted]
     v, best = max(
         ((v, j) for v in range(len(views)) for j in range(lam_arr.size)),
         key=lambda vj: (rounded[vj[0]][vj[1]], -vj[0], lam_arr[vj[1]]),
     )
-    view, scale, X, vmono, scores, W, dist = fitted[v]
+    view, scale, X, vmono, scores, W, dist, point = fitted[v]
     lam = float(lam_arr[best])
     if W is not None and dist is not None:
         row = n_folds * lam_arr.size + best
@@ -287,4 +293,4 @@ def fit_label_model(
         distance = grad_norm / lam
     columns = None if view.columns.size == g.shape[1] and view.name == "all" else view.columns
     return LabelModel(w, scale, lam, H, tuple(scores), distance, columns, view.name,
-                      tuple(max(f[4]) for f in fitted))  # fmt: skip
+                      tuple(max(f[4]) for f in fitted), point[best])  # fmt: skip

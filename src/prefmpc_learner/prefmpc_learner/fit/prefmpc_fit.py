@@ -94,6 +94,37 @@ def _rho_by_cv(
     )
 
 
+def cost_cv_pointwise(
+    config: FitConfig, fT: np.ndarray, fS: np.ndarray, y: np.ndarray, nu: int
+) -> np.ndarray | None:
+    """The K-fold CV log-likelihood of each label under the quadratic cost itself (sigma_theta,
+    at the `scaled_rho` of the labelled pairs), with the folds the label model is chosen on
+    (`cv_folds`); None with fewer than two folds."""
+    n = y.shape[0]
+    folds = cv_folds(n, config.cv_folds)
+    k = int(folds.max()) + 1
+    if k < 2:
+        return None
+    masks = np.array([folds != f for f in range(k)], dtype=float)
+    fits = _fit_many(config, fT, fS, y, masks, scaled_rho(config, fT, fS, nu), nu)
+    point = np.zeros(n)
+    for f, fit in enumerate(fits):
+        held = folds == f
+        z = (fS[held] - fT[held]) @ fit.w
+        point[held] = y[held] * z - np.logaddexp(0.0, z)
+    return point
+
+
+def cost_predicts_better(profile: np.ndarray | None, cost: np.ndarray | None) -> bool:
+    """Whether the cost's held-out log-likelihoods beat the label model's by more than one
+    standard error of their paired mean difference: the label model stays unless the answers
+    show otherwise (a tie, or a lead within the noise of a few labels, keeps it)."""
+    if profile is None or cost is None or cost.size < 2:
+        return False
+    d = cost - profile
+    return bool(d.mean() > d.std(ddof=1) / np.sqrt(d.size))
+
+
 def fit_prefmpc(
     config: FitConfig,
     fT: np.ndarray,
@@ -115,7 +146,11 @@ def fit_prefmpc(
     and the
     rows fitted below are the labelled pairs and ``unlabelled`` (phi of first runs, phi of
     second runs, profile differences), each with the model's probability as its label; n is
-    then their number. Without a label model both are ignored.
+    then their number. Without a label model both are ignored. "either" fits the monotone
+    model and compares its CV log-likelihood with the cost's own (`cost_cv_pointwise`, the
+    same folds): where the cost predicts the held-out answers better by more than one standard
+    error (`cost_predicts_better`) the label model is dropped
+    and the cost is fitted to the labels alone (``fit["answers_model"]`` says which).
 
     "scaled" (the default, `scaled_rho`) costs one fit; "cv" fits the whole grid. Measured on
     held-out states (docs/results.md), the CV log-likelihood picks too large a rho at 20-40
@@ -131,6 +166,7 @@ def fit_prefmpc(
     """
     nu = B.shape[1]
     label_model = None
+    chosen: dict[str, Any] = {}
     if config.label_model != "none":
         if profiles is None:
             raise ValueError("a label model needs the labelled pairs' profiles")
@@ -138,6 +174,20 @@ def fit_prefmpc(
         label_model = fit_label_model(profiles, y, config.label_lams,
                                       cv_folds(y.shape[0], config.cv_folds), monotone=monotone,
                                       views=views_of(layout, config.label_model))  # fmt: skip
+        if config.label_model == "either":
+            cost = cost_cv_pointwise(config, fT, fS, y, nu)
+            better = cost_predicts_better(label_model.cv_pointwise, cost)
+            chosen = {
+                "answers_model": "cost" if better else "profile",
+                "answers_model_cv_loglik": {
+                    "profile": max(label_model.cv_loglik),
+                    "cost": None if cost is None else float(cost.mean()),
+                },
+            }
+            if better:  # the labels alone, as without a label model
+                label_model = None
+    if label_model is not None:
+        posterior = False  # a label model's posterior is its own (Laplace)
         if unlabelled is not None:
             fT, fS = np.vstack([fT, unlabelled[0]]), np.vstack([fS, unlabelled[1]])
             profiles = np.vstack([profiles, unlabelled[2]])
@@ -181,5 +231,6 @@ def fit_prefmpc(
             "n_fits": len(fits),
             "n_rows": n,
             **(label_model.report() if label_model is not None else {}),
+            **chosen,
         },
     )

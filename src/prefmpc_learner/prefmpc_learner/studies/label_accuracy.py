@@ -9,7 +9,8 @@ flipped with probability p (its own stream); the held-out labels stay the oracle
 the held-out pairs: the accuracy on those without a tie and the log-loss with ties as y = 0.5;
 mean ± 95% CI over the seeds.
 
-``python -m prefmpc_learner.studies.label_accuracy --seeds 100-119 --labels 20,40 [--flip 0.1]``
+``python -m prefmpc_learner.studies.label_accuracy --seeds 100-119 --labels 20,40 [--flip 0.1]
+[--oracle paper,input_heavy]`` (any labellers of the registry, one block of rows each)
 """
 
 from __future__ import annotations
@@ -50,10 +51,11 @@ def _scores(p: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
 
 def held_out_scores(
-    seed: int, n_labels: int, config: ALConfig, flip: float = 0.0
+    seed: int, n_labels: int, config: ALConfig, flip: float = 0.0, oracle: str = "paper"
 ) -> dict[str, tuple[float, float]]:
-    """(accuracy, log-loss) of each of `MODELS` on the held-out pool pairs of ``seed``."""
-    data = oracle_pool(seed, config, n_test=0)
+    """(accuracy, log-loss) of each of `MODELS` on the held-out pool pairs of ``seed``, every
+    pair labelled by ``oracle``."""
+    data = oracle_pool(seed, config, n_test=0, oracle=oracle)
     n0 = len(data.problem.initial_pairs)
     if not n0 <= n_labels < len(data.pairs):
         raise ValueError(f"n_labels must be in [|D^0| = {n0}, {len(data.pairs)}): {n_labels}")
@@ -86,15 +88,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-119"))
     parser.add_argument("--labels", default="20,40", help="label counts, comma-separated")
     parser.add_argument("--flip", type=float, default=0.0, help="flip probability of a label")
+    parser.add_argument("--oracle", default="paper", help="labellers, comma-separated")
     args = parser.parse_args(argv)
     rows = []
-    for n in (int(v) for v in args.labels.split(",")):
-        per_seed = [held_out_scores(s, n, ALConfig(), args.flip) for s in args.seeds]
-        for name in MODELS:
-            acc = ci95(r[name][0] for r in per_seed)
-            loss = ci95(r[name][1] for r in per_seed)
-            rows.append([n, name, fmt(acc, 3), fmt(loss, 3)])
-    print(tabulate(rows, ["labels", "model", "held-out accuracy", "held-out log-loss"],
+    for oracle in args.oracle.split(","):
+        for n in (int(v) for v in args.labels.split(",")):
+            per_seed = [held_out_scores(s, n, ALConfig(), args.flip, oracle) for s in args.seeds]
+            for name in MODELS:
+                acc = ci95(r[name][0] for r in per_seed)
+                loss = ci95(r[name][1] for r in per_seed)
+                rows.append([oracle, n, name, fmt(acc, 3), fmt(loss, 3)])
+    print(tabulate(rows, ["oracle", "labels", "model", "held-out accuracy", "held-out log-loss"],
                    "github", disable_numparse=True))  # fmt: skip
     return 0
 

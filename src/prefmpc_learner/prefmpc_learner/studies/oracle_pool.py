@@ -12,11 +12,14 @@ import numpy as np
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.fit.features import ProfileLayout
 from prefmpc_learner.fit.surrogate import features
-from prefmpc_learner.labellers.paper import PreferenceFunction
+from prefmpc_learner.loop.drive import labeller_of
 from prefmpc_learner.loop.problem import Problem, TrajKey, split_generators
 from prefmpc_learner.trajectory import Trajectory, simulate_batch
 
 __all__ = ["OraclePool", "oracle_pool"]
+
+LABEL_STREAM = 7207
+"""The stream of a noisy labeller's answers, beside the seed."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,9 +42,15 @@ class OraclePool:
 
 
 def oracle_pool(
-    seed: int, config: ALConfig, plant_name: str = "oscillating_masses", n_test: int = 200
+    seed: int,
+    config: ALConfig,
+    plant_name: str = "oscillating_masses",
+    n_test: int = 200,
+    oracle: str = "paper",
 ) -> OraclePool:
-    """The `OraclePool` of ``seed`` under ``config`` (its recipe set to prefmpc)."""
+    """The `OraclePool` of ``seed`` under ``config`` (its recipe set to prefmpc), labelled by
+    the labeller ``oracle`` (a name of the registry or an import path; its random answers, if
+    any, from the seed's own stream)."""
     from prefmpc_plant.model import plant_by_name
 
     plant = plant_by_name(plant_name)
@@ -57,7 +66,7 @@ def oracle_pool(
         x0s = np.stack([problem.states[s] for _, s in keys])
         batch = simulate_batch(plant, theta, x0s, al.sizes.n_steps, horizon=al.sizes.horizon)
         trajs.update(zip(keys, batch.trajectories, strict=True))
-    oracle = PreferenceFunction(problem.C, al.sizes.eps)
+    labeller = labeller_of(oracle, plant, al, np.random.default_rng([int(seed), LABEL_STREAM]))
     layout = ProfileLayout(al.sizes.n_steps, problem.C.shape[0], problem.nu)
     first = [trajs[a] for a, _ in pairs]
     second = [trajs[b] for _, b in pairs]
@@ -66,7 +75,7 @@ def oracle_pool(
         config=al,
         problem=problem,
         pairs=pairs,
-        y=np.array([float(oracle(a, b)) for a, b in zip(first, second, strict=True)]),
+        y=np.array([float(labeller.compare(a, b)) for a, b in zip(first, second, strict=True)]),
         f_first=features(first),
         f_second=features(second),
         g=layout.of_trajectories(second, problem.C) - layout.of_trajectories(first, problem.C),

@@ -2,7 +2,9 @@
 labelled pairs and the unlabelled pool (which query synthesis then simulates too); with
 ``policy="search"`` the theta near it, or theta^{k-1}, that the label model prefers
 (`fit.policy_search`, on the learner's own model of the plant from the first
-``search_states`` pair states, its own stream of the loop's generator). The evaluation states
+``search_states`` pair states, its own stream of the loop's generator). Where the answers are
+better told by the quadratic cost itself (``label_model="either"``) that cost is the MPC's,
+as in the paper: its MPC already minimizes it, so there is nothing to search. The evaluation states
 are simulated for the record only: nothing but the labels decides."""
 
 from __future__ import annotations
@@ -33,10 +35,10 @@ class PrefmpcRecipe(Recipe):
                 pairs = [loop.pairs[i] for i in rest]
                 unlabelled = (*loop.features(rest), loop.profile_differences(pairs))
             labelled = [loop.pairs[i] for i in sorted(loop.labels)]
-            extra = {"profiles": loop.profile_differences(labelled), "unlabelled": unlabelled}
+            extra.update(profiles=loop.profile_differences(labelled), unlabelled=unlabelled)
         fit = fit_prefmpc(cfg.fit, fT, fS, y, problem.A, problem.B, layout=loop.layout,
                           rng=loop.posterior_rng, **extra)  # fmt: skip
-        if cfg.search.policy == "search":
+        if cfg.search.policy == "search" and fit.label_model is not None:
             incumbent = None if loop.current is None else loop.current.theta
             anchors = tuple(problem.controllers.values()) if cfg.search.search_anchors else ()
             for _ in range(searches):
