@@ -11,8 +11,9 @@
 - Other commands: `make` targets exist, folders and files named exist, `ros2 run` executables
   are console scripts of their package, `ros2 launch` arguments are declared by the launch file,
   `ros2 service call` / `topic echo` names and request fields exist, the native install's Debian
-  packages are the Dockerfile's. `ros2` itself does not exist on this machine (the Jazzy wheels
-  ship no CLI), so no `ros2` command runs here; `source` of a ROS setup file cannot run either.
+  packages are the Dockerfile's, `dask scheduler` / `dask worker` take the options shown.
+  `ros2` itself does not exist on this machine (the Jazzy wheels ship no CLI), so no `ros2`
+  command runs here; `source` of a ROS setup file cannot run either.
 """
 
 from __future__ import annotations
@@ -244,6 +245,15 @@ def check_pytest(args: Sequence[str]) -> None:
         exists(path.split("::")[0])
 
 
+def check_dask(args: Sequence[str]) -> None:
+    """`dask scheduler` / `dask worker`: the subcommand exists and takes every option shown."""
+    assert args[0] in ("scheduler", "worker"), f"dask {args[0]}"
+    shown = subprocess.run([str(VENV_BIN / "dask"), args[0], "--help"], capture_output=True,
+                           text=True, timeout=120, check=True).stdout  # fmt: skip
+    for option in (a for a in args[1:] if a.startswith("--")):
+        assert re.search(rf"{re.escape(option)}\b", shown), f"dask {args[0]}: no option {option}"
+
+
 def check(command: Command, cwd: Path) -> Path:
     """Check one command; the folder the next one of its block starts in."""
     argv = list(command.argv)
@@ -279,6 +289,8 @@ def check(command: Command, cwd: Path) -> Path:
         assert (ROOT / args[-1]).is_dir(), f"cp into {args[-1]}: no such folder in the repo"
     elif head in ("pytest", ".venv/bin/pytest"):
         check_pytest(args)
+    elif head in ("dask", ".venv/bin/dask"):
+        check_dask(args)
     else:
         pytest.fail(f"no check for the command {head}")
     return cwd

@@ -199,7 +199,8 @@ def test_the_experiment_takes_the_plants_defaults_unless_given(monkeypatch, tmp_
 
     def run_experiment(config, *args, **kwargs):
         seen.append(config)
-        return {"timing": {"total_s": 0.0, "jobs": 1}, "summary": {}}
+        loops = {"total": 0, "ran": 0, "resumed": 0, "missing": 0, "finished_twice": []}
+        return {"seeds": {}, "timing": {"total_s": 0.0, "jobs": 1, "loops": loops}, "summary": {}}
 
     monkeypatch.setattr(driver, "run_experiment", run_experiment)
     main(["experiment", "--plant", "cartpole", "--horizon", "25", "--out", str(tmp_path)])

@@ -40,6 +40,10 @@ SCHEMA_VERSION = 2
 POLL_S = 0.25
 """Seconds between two looks at the cluster (finished tasks, running ones, workers)."""
 
+LOST_RETRIES = 3
+"""Times a task whose future is lost (its worker died holding it, the scheduler forgot it) is
+submitted again when the store does not hold its result."""
+
 
 def sweep_tasks(config: ExperimentConfig) -> list[Task]:
     """Every task of the seeds of ``config``, seed by seed: its runs in run order, then its best
@@ -107,6 +111,8 @@ class _Sweep:
         self.ref = None if store is None else (str(store.root), store.sweep_id())
         self.token = uuid.uuid4().hex[:8]
         self.futures: dict[Any, Task] = {}
+        self.resubmitted: dict[Task, int] = {}
+        self.ready: Any = None
 
     def submit(self, tasks: Sequence[Task], ready: Any) -> None:
         """Submit ``tasks`` to the cluster; their futures join ``ready`` (`as_completed`)."""
@@ -119,9 +125,14 @@ class _Sweep:
             elif task.run == BEST_C0:
                 inputs["ceilings"] = ceilings
             fut = self.client.submit(run_task, self.config, task, self.driver, self.ref, inputs,
-                                     key=f"prefmpc-{self.token}-{task.key}")  # fmt: skip
+                                     key=self._key(task))  # fmt: skip
             self.futures[fut] = task
             ready.add(fut)
+
+    def _key(self, task: Task) -> str:
+        """The task's key on the cluster, a new one for each time it is submitted again."""
+        again = self.resubmitted.get(task, 0)
+        return f"prefmpc-{self.token}-{task.key}" + (f"-again{again}" if again else "")
 
     def collect(self, fut: Any, bar: SweepProgress) -> None:
         task = self.futures.pop(fut)
@@ -131,12 +142,26 @@ class _Sweep:
                 self.store.save(task, result)  # a worker that does not see the store
             self.results[task] = result
             bar.finished(task.key)
-        else:
+        elif fut.status == "error" or not self._recover(task, bar):
             exc = fut.exception() if fut.status == "error" else None
             lost = {"error": f"lost ({fut.status})", "traceback": None}
             self.failures[task] = _failure(exc, fut.traceback()) if exc is not None else lost
             bar.fail(f"failed: {_describe(self.config, task)}: {self.failures[task]['error']}")
         fut.release()
+
+    def _recover(self, task: Task, bar: SweepProgress) -> bool:
+        """A lost future's task: its stored result if its worker saved it before it died, else
+        the task submitted again (at most `LOST_RETRIES` times). False when neither."""
+        saved = None if self.store is None else self.store.load(task)
+        if saved is not None:
+            self.results[task] = saved
+            bar.finished(task.key)
+            return True
+        if self.resubmitted.get(task, 0) >= LOST_RETRIES:
+            return False
+        self.resubmitted[task] = self.resubmitted.get(task, 0) + 1
+        self.submit([task], self.ready)
+        return True
 
     def run(self, todo: Sequence[Task], bar: SweepProgress, timeout: float) -> None:
         """Run ``todo`` to its end; `_StoppedError` when the cluster has had no worker for
@@ -146,7 +171,7 @@ class _Sweep:
 
         ceilings = [t for t in todo if t.seed is None]
         held = [t for t in todo if t.run == BEST_C0] if ceilings else []
-        ready = as_completed()
+        ready = self.ready = as_completed()
         self.submit([t for t in todo if t not in held], ready)
         alone_since, shown = None, 0.0
         while self.futures or held:
