@@ -187,6 +187,7 @@ def fit_prefmpc(
             if better:  # the labels alone, as without a label model
                 label_model = None
     if label_model is not None:
+        assert profiles is not None  # a label model is fitted on them, above
         posterior = False  # a label model's posterior is its own (Laplace)
         if unlabelled is not None:
             fT, fS = np.vstack([fT, unlabelled[0]]), np.vstack([fS, unlabelled[1]])
