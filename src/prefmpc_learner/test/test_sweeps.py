@@ -226,8 +226,11 @@ def test_a_killed_worker_loses_only_its_loop(tmp_path, reference):
     assert set(_finishes(out).values()) == {1}  # no loop ran twice to its end
     ((key, pid),) = killed.items()
     starts = [p for p, event, k in _journal(out) if k == key and event == "start"]
-    assert len(starts) == 2  # the killed loop ran again, on another worker
-    assert starts[0] == pid
+    # the killed worker started the loop and another one ran it: after the kill, or before it
+    # when the scheduler moved the queued task (work stealing), so either order
+    assert len(starts) == 2
+    assert pid in starts
+    assert len(set(starts)) == 2
     assert not psutil.pid_exists(pid)
 
 
