@@ -4,6 +4,15 @@ learner, all with the bringup's config/graph.yaml; the run ends when the learner
     ros2 launch prefmpc_bringup graph.launch.py strategy:=qs iterations:=20 out:=/tmp/run
     ros2 launch prefmpc_bringup graph.launch.py labeler:=human record:=ros2bag
     ros2 launch prefmpc_bringup graph.launch.py out:=/tmp/run resume:=true   # learner died
+    ros2 launch prefmpc_bringup graph.launch.py plant:=cartpole
+    ros2 launch prefmpc_bringup graph.launch.py plant:=my_pkg.plants:make external_plant:=true
+
+plant:= names the plant for every node (a registered name, a YAML file of a linear model or
+package.module:factory, as `prefmpc run --plant`), with its learning defaults (horizon,
+n_steps, eps, c0_log10_range) for what the other arguments leave open. external_plant:=true
+starts no plant node: yours serves /plant/state, /plant/reset and /plant/episode
+(docs/plants.md, "A plant behind ROS (external plants)"); plant:= then names its linear
+model for the MPC.
 
 record:=recorder (default) uses prefmpc's recorder node; record:=ros2bag runs
 `ros2 bag record -s mcap` on the same topics instead; record:=none records nothing.
@@ -33,8 +42,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from prefmpc_bringup.launch_args import learner_arguments, ros2bag_command, split_overrides
-from prefmpc_bringup.params_file import shared
+from prefmpc_bringup.launch_args import graph_overrides, learner_arguments, ros2bag_command
 
 
 def shutdown_after(name: str, restarts: int):
@@ -61,7 +69,8 @@ def nodes(context):
     graph_yaml = Path(get_package_share_directory("prefmpc_bringup")) / "config" / "graph.yaml"
     arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
     given = {name: arg(name) for name, _ in learner_arguments()}
-    everyone, own = split_overrides(given, shared(graph_yaml))  # a shared value: for every node
+    # a shared value (and the plant's model and defaults): for every node
+    everyone, own = graph_overrides(given, arg("plant"), graph_yaml)
     params = [str(graph_yaml), everyone]
     out = Path(arg("out"))
     labeler = arg("labeler")
@@ -82,11 +91,13 @@ def nodes(context):
         ],
     )
     supervised = [  # (name, action): respawned, then the launch ends
-        ("plant", Node(package="prefmpc_plant", executable="plant", name="plant",
-                       parameters=params, **respawned)),
         ("mpc", Node(package="prefmpc_mpc", executable="mpc", name="mpc", parameters=params,
                      **respawned)),
     ]  # fmt: skip
+    if arg("external_plant").lower() not in ("true", "1"):
+        plant = Node(package="prefmpc_plant", executable="plant", name="plant",
+                     parameters=params, **respawned)  # fmt: skip
+        supervised.insert(0, ("plant", plant))
     if labeler == "human":
         store = {"store": str(out / "human_queries.jsonl")}
         human = Node(package="prefmpc_human", executable="human", name="human",
@@ -126,6 +137,12 @@ def generate_launch_description() -> LaunchDescription:
                 for name, text in learner_arguments()
             ),
             DeclareLaunchArgument("out", default_value="out/run"),
+            DeclareLaunchArgument(
+                "plant", default_value="", description="every node's plant ['' = graph.yaml's]"
+            ),
+            DeclareLaunchArgument(
+                "external_plant", default_value="false", description="start no plant node"
+            ),
             DeclareLaunchArgument("labeler", default_value="oracle"),
             DeclareLaunchArgument("record", default_value="recorder"),
             DeclareLaunchArgument("resume", default_value="false"),

@@ -12,6 +12,8 @@ from typing import Any
 
 import yaml
 
+from prefmpc_plant.registry import plant_by_name
+
 ALL_NODES = "/**"
 RENAMED = {
     ("plant", "horizon"): "the plant's episode length is now 'n_steps' (a shared value, under "
@@ -51,3 +53,18 @@ def check_renamed(node: str, parameters: dict[str, Any]) -> None:
     for name in parameters:
         if (node, name) in RENAMED:
             raise SystemExit(f"prefmpc run: {node}.{name}: {RENAMED[node, name]}")
+
+
+def plant_defaults(model: str, chosen: set[str]) -> dict[str, dict[str, Any]]:
+    """The learning defaults of the plant ``model`` (`prefmpc_plant.model.LEARNING_DEFAULTS`)
+    that ``chosen`` (the parameters the user set) leaves open, by node: the values the graph's
+    file shares under ``/**`` for every node, the others the learner's. PlantError (from
+    `prefmpc_plant.registry.plant_by_name`) for a plant that cannot be built."""
+    plant = plant_by_name(model)
+    everyone = shared(default_params_file())
+    result: dict[str, dict[str, Any]] = {}
+    for name, value in plant.defaults.items():
+        if name not in chosen:
+            node = ALL_NODES if name in everyone else "learner"
+            result.setdefault(node, {})[name] = list(value) if isinstance(value, tuple) else value
+    return result

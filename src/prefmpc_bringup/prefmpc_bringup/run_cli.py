@@ -14,12 +14,18 @@ from typing import Any
 
 import yaml
 
-from prefmpc_bringup.params_file import ALL_NODES, check_renamed, default_params_file, sections
+from prefmpc_bringup.params_file import (
+    ALL_NODES,
+    check_renamed,
+    default_params_file,
+    plant_defaults,
+    sections,
+)
 from prefmpc_common.config import add_flags, given
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, FLAGS, GRAPH_STRATEGIES
 from prefmpc_learner.registries import LABELLERS
 from prefmpc_plant.model import DEFAULT_PLANT
-from prefmpc_plant.registry import PLANTS, PlantError, plant_by_name
+from prefmpc_plant.registry import PLANTS, PlantError
 
 RUN_FILE = "run.json"  # the options of a run, for --resume
 SAVED = ("processes", "params", "labeler", "no_record", "executor", "parameter_services",
@@ -179,16 +185,12 @@ def with_plant_defaults(
         or found.get(ALL_NODES, {}).get("model")
         or DEFAULT_PLANT
     )
-    plant = plant_by_name(model)
     chosen = {name for values in run_overrides.values() for name in values}
     if args.params:
         chosen |= {name for values in found.values() for name in values}
-    shared = set(sections(default_params_file()).get(ALL_NODES, {}))
     result = {node: dict(values) for node, values in run_overrides.items()}
-    for name, value in plant.defaults.items():
-        if name not in chosen:
-            node = ALL_NODES if name in shared else "learner"
-            result.setdefault(node, {})[name] = list(value) if isinstance(value, tuple) else value
+    for node, values in plant_defaults(model, chosen).items():
+        result.setdefault(node, {}).update(values)
     return result
 
 
