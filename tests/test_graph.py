@@ -77,6 +77,8 @@ def test_graph_in_one_process_equals_the_direct_simulation(pool_run):
         ("pool", {"label_model": "none"}),
         ("qs", {"label_model": "none"}),
         ("pool", {"label_model": "profile", "policy": "fit"}),
+        ("pool", {"final_check": 2}),
+        ("qs", {"final_check": 3, "recipe": "paper"}),
         ("glisp", {}),
         ("prefbo", {}),
     ],

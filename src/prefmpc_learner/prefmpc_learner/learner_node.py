@@ -57,7 +57,7 @@ from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.config.settings import AL_SETTINGS, DEFAULT_STRATEGY, GRAPH_STRATEGIES
 from prefmpc_learner.episode_record import EpisodeRecord, MalformedEpisodeError
 from prefmpc_learner.jsonio import jsonable
-from prefmpc_learner.loop.al_loop import ALLoop, WithdrawalError
+from prefmpc_learner.loop.al_loop import FINAL_CHECK, ALLoop, WithdrawalError
 from prefmpc_learner.loop.make import make_loop
 from prefmpc_learner.loop.problem import split_generators
 from prefmpc_learner.loop.progress import AGREEMENT, FAVOURED, AgreementCurve, favoured
@@ -464,6 +464,12 @@ class LearnerNode(GraphNode):
             controller=record.controller_id,
         )  # fmt: skip
         self.publish_progress()
+        if (tally := record.fit.get(FINAL_CHECK)) is not None:
+            self.get_logger().info(
+                f"final check: the learned MPC won {tally['learned_wins']:g} of "
+                f"{tally['states']} answers against {tally['rival']}, the best of C^0 by your "
+                f"answers; publishing {record.controller_id}"
+            )
         self.get_logger().info(
             f"iteration {record.iteration}/{self.steps}: {record.n_labels} labels, "
             f"loss {record.loss:.4g}, evaluation settling mean "

@@ -70,7 +70,8 @@ def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
 @dataclass(frozen=True)
 class SizesConfig:
     """The problem's sizes (Section 4 of the paper by default) and the run's seed, strategies,
-    settling band ``eps`` and the log10 range of C^0's diagonal weights."""
+    settling band ``eps`` and the log10 range of C^0's diagonal weights. ``final_check``: the
+    answers spent after the last iteration on the final check (`ALLoop.final_check`; 0: none)."""
 
     n_controllers: int = 10
     n_initial: int = 20
@@ -84,16 +85,20 @@ class SizesConfig:
     seed: int = 0
     eps: float = EPS
     c0_log10_range: tuple[float, float] = (-2.0, 2.0)
+    final_check: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "strategies", tuple(self.strategies))
         for s in self.strategies:
             STRATEGIES.check(s)
+        if self.final_check < 0:
+            raise ValueError(f"final_check must be >= 0, got {self.final_check}")
 
     @property
     def label_budget(self) -> int:
-        """The labels of an AL run: D^0's and ``n_k`` per iteration (a peer's budget too)."""
-        return self.n_initial + self.iterations * self.n_k
+        """The labels of an AL run: D^0's, ``n_k`` per iteration and the final check's (a
+        peer's budget too)."""
+        return self.n_initial + self.iterations * self.n_k + self.final_check
 
 
 @dataclass(frozen=True)

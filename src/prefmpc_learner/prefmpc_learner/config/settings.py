@@ -69,6 +69,9 @@ DESCRIPTIONS = {
     "its runs to the fit's with this mean probability",
     "search_anchors": "policy search: the C^0 controllers compete with its candidates, so the "
     "published MPC is never one the label model likes less than all of them",
+    "final_check": "answers after the last iteration: the learned MPC against the C^0 member "
+    "the answers favour, from this many new states; the learned MPC is published unless it "
+    "loses more than half (0: no final check)",
     "prefbo_candidates": "preference BO: new uniform points among which EUBO picks a query",
 }
 FLAGS = {

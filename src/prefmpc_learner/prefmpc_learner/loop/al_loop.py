@@ -57,6 +57,7 @@ from prefmpc_learner.fit.policy_search import ExactRuns
 from prefmpc_learner.fit.surrogate import features
 from prefmpc_learner.loop.distances import distance_matrix, trajectory_matrix
 from prefmpc_learner.loop.problem import Problem, TrajKey
+from prefmpc_learner.loop.progress import favoured
 from prefmpc_learner.loop.requests import (
     ALResult,
     IterationRecord,
@@ -76,12 +77,24 @@ if TYPE_CHECKING:
     from prefmpc_learner.loop.recipes.base import Recipe
     from prefmpc_learner.loop.strategies.base import Strategy
 
-__all__ = ["POSTERIOR_KEY", "SEARCH_KEY", "ALLoop", "Steps", "WithdrawalError"]
+__all__ = [
+    "CHECK_KEY",
+    "FINAL_CHECK",
+    "POSTERIOR_KEY",
+    "SEARCH_KEY",
+    "ALLoop",
+    "Steps",
+    "WithdrawalError",
+]
 
 POSTERIOR_KEY = 0xB007
 """Spawn key of the bootstrap's stream under the loop's seed sequence."""
 SEARCH_KEY = 0x5EA2C
 """Spawn key of the policy search's stream under the loop's seed sequence."""
+CHECK_KEY = 0xC4EC
+"""Spawn key of the final check's states under the loop's seed sequence."""
+FINAL_CHECK = "final_check"
+"""The ``start`` of the history entry the final check makes."""
 
 Steps = Generator[SimulateRequest | LabelRequest, None, Any]
 """A part of the loop's script: yields requests, may return a value (`yield from`)."""
@@ -369,6 +382,58 @@ class ALLoop:
                 start=best,
                 candidate_max_settling={s: int(scores[s][0].max()) for s in starts},
                 fit=dict(model.fit),
+                stability=check.as_dict(),
+            )
+        )
+
+    def final_check(self) -> Steps:
+        """The final check (``sizes.final_check`` = n answers, 0: none): the learned MPC and
+        the C^0 member the answers favour (`progress.favoured`, the page's "best of C^0") run
+        from n new states (their own stream, `CHECK_KEY`), each pair asked once, the learned
+        run first on even states; the learned MPC stays unless it wins fewer than half, else
+        that member is published (a history entry with ``start`` `FINAL_CHECK` and the tally
+        in its ``fit``). A guard against a label model that a policy search exploited: the
+        answers judge the two controllers themselves. Nothing is fitted on these answers; a
+        label withdrawn before this round is asked again in it and kept, not refitted. No
+        check without a learned MPC or a favoured member (no C^0 pair labelled)."""
+        n = self.config.sizes.final_check
+        last = self.history[-1] if self.history else None
+        rival = favoured(self.pairs, self.labels, self.problem.controllers)
+        if n == 0 or last is None or rival is None:
+            return
+        learned = last.controller_id
+        x0 = self.problem.plant.sample_x0(_child_stream(self.rng, CHECK_KEY), n)
+        pairs = []
+        for j in range(n):
+            sid = f"{self.name}/f{j}"
+            self.states[sid] = np.asarray(x0[j], dtype=float)
+            sides = ((learned, sid), (rival, sid))
+            pairs.append(sides if j % 2 == 0 else sides[::-1])
+        ids = self.add_pairs(pairs)
+        yield from self.simulate([key for pair in pairs for key in pair])
+        yield from self.label(ids, last=True)
+        wins = sum(self.labels[i] if self.pairs[i][0][0] == learned else 1.0 - self.labels[i]
+                   for i in ids)  # fmt: skip
+        kept = learned if wins >= n / 2 else rival
+        theta = self.controllers[kept]
+        yield from self.simulate([(kept, e) for e in self.problem.eval_states])
+        kappa, umax = self.evaluate(kept)
+        check = check_theta(self.problem, theta, self.config.sizes.horizon)
+        tally = {"learned": learned, "rival": rival, "states": n, "learned_wins": float(wins),
+                 "kept": "learned" if kept == learned else "rival"}  # fmt: skip
+        self.history.append(
+            IterationRecord(
+                iteration=last.iteration,
+                n_labels=len(self.labels),
+                loss=last.loss,
+                pair_ids=tuple(ids),
+                eval_settling=kappa,
+                eval_max_u=umax,
+                theta=theta,
+                controller_id=kept,
+                start=FINAL_CHECK,
+                candidate_max_settling={FINAL_CHECK: int(kappa.max())},
+                fit={**last.fit, FINAL_CHECK: tally},
                 stability=check.as_dict(),
             )
         )

@@ -61,19 +61,24 @@ class Strategy:
     def script(self, loop: ALLoop) -> Steps:
         """alg:ALloop: D^0 and theta^0, then per iteration `new_pairs`, labels, a refit; ends
         early when `new_pairs` has nothing to ask (after one more round and refit for the
-        pairs withdrawn meanwhile, if any)."""
+        pairs withdrawn meanwhile, if any); then the final check (`ALLoop.final_check`), when
+        the run has one."""
         iterations = self.config.sizes.iterations
-        labeled, pool_ids = yield from loop.start(self.uses_pool(), last=iterations == 0)
+        checked = self.config.sizes.final_check > 0  # its round is the last then
+        labeled, pool_ids = yield from loop.start(
+            self.uses_pool(), last=iterations == 0 and not checked
+        )
         yield from loop.learn(0, labeled)
         for k in range(1, iterations + 1):
             new_ids = yield from self.new_pairs(loop, k, pool_ids)
             ended = new_ids is None
             if ended and not loop.withdrawn_waiting:
-                return
-            yield from loop.label(new_ids or [], last=k == iterations or ended)
+                break
+            yield from loop.label(new_ids or [], last=(k == iterations or ended) and not checked)
             yield from loop.learn(k, new_ids or [])
             if ended:
-                return
+                break
+        yield from loop.final_check()
 
     def new_pairs(self, loop: ALLoop, k: int, pool_ids: list[int]) -> Steps:
         """The pair ids to label at iteration k (None: nothing left to ask); may yield the
