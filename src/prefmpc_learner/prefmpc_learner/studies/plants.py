@@ -7,8 +7,12 @@ states), not the median C^0: this study rebuilds each seed's C^0 and test states
 member on the test states. The median C^0 of a seed is the median over its members of their
 test mean settling: what an untuned controller gives, typically.
 
-``python -m prefmpc_learner.studies.plants DIR [DIR ...] [--run prefmpc/pool]`` prints one
-JSON table per experiment folder DIR.
+Under a taste of the suite (an experiment with ``--oracle NAME``), `taste_table` compares the
+same three by the taste's own mean score on the test states (lower is better), which
+results.json holds for every C^0 member already.
+
+``python -m prefmpc_learner.studies.plants DIR [DIR ...] [--run prefmpc/pool] [--oracle NAME]``
+prints one JSON table per experiment folder DIR (and per ``--oracle``, given once per taste).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from prefmpc_learner.experiment.stats import ci95
 from prefmpc_learner.loop.problem import split_generators
 from prefmpc_plant.model import plant_by_name
 
-__all__ = ["c0_test_means", "plant_table"]
+__all__ = ["c0_test_means", "plant_table", "taste_table"]
 
 
 def c0_test_means(doc: dict[str, Any], seed: int) -> list[float]:
@@ -76,12 +80,61 @@ def plant_table(results: Path, run: str = "prefmpc/pool") -> dict[str, Any]:
     }
 
 
+def taste_table(results: Path, oracle: str, run: str = "prefmpc/pool") -> dict[str, Any]:
+    """``run`` answered by the taste ``oracle`` (its entry ``run@oracle``): its final MPC, the
+    best C^0 by that taste (picked on the evaluation states) and the median C^0 member, each by
+    the taste's mean score on the test states, their paired differences, the seeds where the
+    learned MPC is worse than the best C^0, and the gap closed of the pooled means,
+    (best - learned) / (best - ceiling) of the means over seeds: the per-seed ratio of the
+    experiment's tables is unstable where a seed's gap is tiny."""
+    doc = json.loads(Path(results).read_text())
+    seeds = sorted(doc["seeds"], key=int)
+    name = f"{run}@{oracle}" if oracle != "paper" else run
+    learned = np.array([doc["seeds"][s]["strategies"][name]["taste"]["final_test"] for s in seeds])
+    by_taste = [doc["seeds"][s]["best_c0"]["tastes"][oracle] for s in seeds]
+    best_c0 = np.array([b["test_mean"] for b in by_taste])
+    median_c0 = np.array([float(np.median(list(b["c0_test_means"].values()))) for b in by_taste])
+    ceiling = np.array([doc["seeds"][s]["ceilings"][oracle]["test_mean"] for s in seeds])
+    return {
+        "plant": doc["config"]["plant"],
+        "run": name,
+        "oracle": oracle,
+        "seeds": len(seeds),
+        "learned": ci95(learned),
+        "best_c0": ci95(best_c0),
+        "median_c0": ci95(median_c0),
+        "ceiling": ci95(ceiling),
+        "learned_minus_best": ci95(learned - best_c0),
+        "learned_minus_median": ci95(learned - median_c0),
+        "worse_than_best": int((learned > best_c0).sum()),
+        "better_than_median": int((learned < median_c0).sum()),
+        "gap_closed_of_means": float(
+            (best_c0.mean() - learned.mean()) / (best_c0.mean() - ceiling.mean())
+        ),
+        "per_seed": {
+            "learned": learned.tolist(),
+            "best_c0": best_c0.tolist(),
+            "median_c0": median_c0.tolist(),
+            "ceiling": ceiling.tolist(),
+        },
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("dirs", nargs="+", type=Path, help="experiment folders (results.json)")
     parser.add_argument("--run", default="prefmpc/pool", help="the learned run to compare")
+    parser.add_argument(
+        "--oracle", action="append", default=[], help="a taste the experiment ran: its table"
+    )
     args = parser.parse_args(argv)
-    tables = [plant_table(d / "results.json", args.run) for d in args.dirs]
+    tables = [
+        taste_table(d / "results.json", oracle, args.run)
+        if oracle
+        else plant_table(d / "results.json", args.run)
+        for d in args.dirs
+        for oracle in (args.oracle or [None])
+    ]
     print(json.dumps(tables, indent=1))
     return 0
 
