@@ -8,7 +8,7 @@ import pytest
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.experiment.config import ExperimentConfig
 from prefmpc_learner.experiment.driver import run_experiment
-from prefmpc_learner.studies.plants import c0_test_means, plant_table, taste_table
+from prefmpc_learner.studies.plants import c0_test_means, main, plant_table, taste_table
 
 
 @pytest.fixture(scope="module")
@@ -76,3 +76,14 @@ def test_the_taste_table_compares_by_the_tastes_own_scores(taste_experiment):
     assert table["gap_closed_of_means"] == pytest.approx(
         (means[0] - means[1]) / (means[0] - means[2])
     )
+
+
+def test_the_taste_tables_print_as_markdown(taste_experiment, capsys):
+    out, _ = taste_experiment
+    assert main([str(out), "--oracle", "no_overshoot", "--markdown"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("| plant")
+    assert "gap closed (means)" in lines[0]
+    assert lines[2].startswith("| cartpole | no_overshoot |")
+    with pytest.raises(SystemExit):
+        main([str(out), "--markdown"])

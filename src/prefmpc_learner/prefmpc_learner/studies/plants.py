@@ -11,8 +11,9 @@ Under a taste of the suite (an experiment with ``--oracle NAME``), `taste_table`
 same three by the taste's own mean score on the test states (lower is better), which
 results.json holds for every C^0 member already.
 
-``python -m prefmpc_learner.studies.plants DIR [DIR ...] [--run prefmpc/pool] [--oracle NAME]``
-prints one JSON table per experiment folder DIR (and per ``--oracle``, given once per taste).
+``python -m prefmpc_learner.studies.plants DIR [DIR ...] [--run prefmpc/pool] [--oracle NAME]
+[--markdown]`` prints one JSON table per experiment folder DIR (and per ``--oracle``, given once
+per taste), or with ``--markdown`` the taste tables as the rows of docs/plants.md's table.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tabulate import tabulate
 
 from prefmpc_learner.config.al_config import ALConfig
 from prefmpc_learner.experiment.evaluation import Scorer
@@ -120,6 +122,23 @@ def taste_table(results: Path, oracle: str, run: str = "prefmpc/pool") -> dict[s
     }
 
 
+def taste_markdown(tables: list[dict[str, Any]]) -> str:
+    """`taste_table`s as one Markdown table (means ± 95% CI over the seeds)."""
+
+    def pm(stat: dict[str, float]) -> str:
+        return f"{stat['mean']:.1f} ± {stat['ci95']:.1f}"
+
+    rows = [
+        [t["plant"], t["oracle"], pm(t["learned"]), pm(t["best_c0"]), pm(t["median_c0"]),
+         pm(t["ceiling"]), pm(t["learned_minus_best"]), pm(t["learned_minus_median"]),
+         f"{t['worse_than_best']}/{t['seeds']}", f"{t['gap_closed_of_means']:.0%}"]
+        for t in tables
+    ]  # fmt: skip
+    headers = ["plant", "taste", "learned", "best C^0", "median C^0", "ceiling", "learned - best",
+               "learned - median", "worse than best", "gap closed (means)"]  # fmt: skip
+    return tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("dirs", nargs="+", type=Path, help="experiment folders (results.json)")
@@ -127,7 +146,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--oracle", action="append", default=[], help="a taste the experiment ran: its table"
     )
+    parser.add_argument("--markdown", action="store_true", help="the taste tables in Markdown")
     args = parser.parse_args(argv)
+    if args.markdown:
+        if not args.oracle:
+            parser.error("--markdown prints the taste tables: give --oracle")
+        paths = [d / "results.json" for d in args.dirs]
+        print(taste_markdown([taste_table(p, o, args.run) for p in paths for o in args.oracle]))
+        return 0
     tables = [
         taste_table(d / "results.json", oracle, args.run)
         if oracle
