@@ -123,7 +123,7 @@ def taste_table(results: Path, oracle: str, run: str = "prefmpc/pool") -> dict[s
 
 
 def taste_markdown(tables: list[dict[str, Any]]) -> str:
-    """`taste_table`s as one Markdown table (means ± 95% CI over the seeds)."""
+    """The tables of `taste_table` as one Markdown table (means ± 95% CI over the seeds)."""
 
     def pm(stat: dict[str, float]) -> str:
         return f"{stat['mean']:.1f} ± {stat['ci95']:.1f}"
