@@ -68,11 +68,10 @@ def drive(problem, config: ALConfig, answer: Answer = paper_answer, strategy: st
     return loop, rounds
 
 
-def test_without_a_final_check_nothing_changes(problem):
+def test_without_a_final_check_the_run_asks_and_records_nothing_more(problem):
     loop, rounds = drive(problem, BASE)
-    again, _ = drive(problem, BASE.replace(final_check=0))
-    assert [h.theta for h in loop.history] == [h.theta for h in again.history]
     assert all(h.start != FINAL_CHECK for h in loop.history)
+    assert len(loop.history) == 1 + BASE.sizes.iterations
     assert len(loop.labels) == BASE.sizes.label_budget == 6 + 3
     assert len(rounds) == 4
 

@@ -11,15 +11,18 @@ from prefmpc_learner.experiment.driver import run_experiment
 from prefmpc_learner.studies.plants import c0_test_means, main, plant_table, taste_table
 
 
-@pytest.fixture(scope="module")
-def experiment(tmp_path_factory):
-    out = tmp_path_factory.mktemp("plants_study")
+def small_experiment(out, **options):
+    """A two-seed cart-pole experiment of one pool run (``options``: more ExperimentConfig)."""
     al = ALConfig.flat(iterations=1, n_pool=8, n_initial=4, n_eval=3, n_controllers=4,
                        horizon=20, n_steps=40, recipe="prefmpc")  # fmt: skip
     config = ExperimentConfig(seeds=(0, 1), recipes=("prefmpc",), strategies=("pool",),
-                              n_test=12, n_curve=4, plant="cartpole", al=al)  # fmt: skip
-    doc = run_experiment(config, jobs=1, progress=False, out=str(out))
-    return out, doc
+                              n_test=12, n_curve=4, plant="cartpole", al=al, **options)  # fmt: skip
+    return out, run_experiment(config, jobs=1, progress=False, out=str(out))
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    return small_experiment(tmp_path_factory.mktemp("plants_study"))
 
 
 def test_the_study_rebuilds_the_experiments_c0_and_test_states(experiment):
@@ -45,14 +48,7 @@ def test_the_table_pairs_learned_best_and_median_by_seed(experiment):
 @pytest.fixture(scope="module")
 def taste_experiment(tmp_path_factory):
     out = tmp_path_factory.mktemp("plants_taste_study")
-    al = ALConfig.flat(iterations=1, n_pool=8, n_initial=4, n_eval=3, n_controllers=4,
-                       horizon=20, n_steps=40, recipe="prefmpc")  # fmt: skip
-    config = ExperimentConfig(seeds=(0, 1), recipes=("prefmpc",), strategies=("pool",),
-                              n_test=12, n_curve=4, plant="cartpole", al=al,
-                              oracles=("no_overshoot",), ceiling_budget=8,
-                              ceiling_states=4)  # fmt: skip
-    doc = run_experiment(config, jobs=1, progress=False, out=str(out))
-    return out, doc
+    return small_experiment(out, oracles=("no_overshoot",), ceiling_budget=8, ceiling_states=4)
 
 
 def test_the_taste_table_compares_by_the_tastes_own_scores(taste_experiment):
